@@ -1,0 +1,422 @@
+//! The serial chain from a base link to a tip link: forward kinematics and Jacobians.
+
+use nalgebra::{
+    Isometry3, Matrix6xX, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3,
+};
+
+use crate::error::{JointsError, ModelError};
+use crate::robot::{Geometry, JointKind, JointLimits, RobotModel};
+
+/// How an actuated joint moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// Rotation about the axis (revolute or continuous joint).
+    Rotation,
+    /// Translation along the axis (prismatic joint).
+    Translation,
+}
+
+/// One actuated joint of a chain.
+#[derive(Debug, Clone)]
+pub struct ChainJoint {
+    pub name: String,
+    pub kind: JointKind,
+    pub motion: Motion,
+    /// Unit axis in the joint's own frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Pose of this joint's frame (at zero position) in the previous joint's frame (or in the
+    /// base link frame for the first joint), fixed joints in between folded in.
+    pub origin: Isometry3<f64>,
+    pub limits: JointLimits,
+    /// `origin.rotation * (0, axis)` as a quaternion: a revolute joint's rotated frame is
+    /// `cos(q/2) origin.rotation + sin(q/2) axis_quat`, which saves a quaternion product.
+    axis_quat: Quaternion<f64>,
+}
+
+/// A link of the chain's rigid-body model: a link of the base-to-tip path, or a link attached to
+/// one of them through fixed joints only (hand, fingers, flange, tool frames).
+#[derive(Debug, Clone)]
+pub struct ChainLink {
+    pub name: String,
+    /// Which frame the link moves with: 0 is the base link, `i + 1` the frame after actuated joint `i`.
+    pub frame: usize,
+    /// Pose of the link in that frame.
+    pub offset: Isometry3<f64>,
+    pub collision: Vec<Geometry>,
+    pub visual: Vec<Geometry>,
+}
+
+/// A serial kinematic chain from a named base link to a named tip link, with a fixed tool centre
+/// point (TCP) offset from the tip and a pose of the base in the world.
+///
+/// Joint configurations are slices with one value per actuated joint, base to tip, in radians
+/// (metres for prismatic joints). Poses are in the world frame unless a name says otherwise.
+#[derive(Debug, Clone)]
+pub struct Chain {
+    base: String,
+    tip: String,
+    joints: Vec<ChainJoint>,
+    links: Vec<ChainLink>,
+    tip_link: usize,
+    tcp: Isometry3<f64>,
+    base_pose: Isometry3<f64>,
+    /// `links[tip_link].offset * tcp`, applied to the tip's frame.
+    pub(crate) tcp_in_frame: Isometry3<f64>,
+}
+
+/// Every frame of a chain at one configuration, in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frames {
+    /// `joints[0]` is the base link; `joints[i + 1]` the frame of actuated joint `i` after its motion.
+    pub joints: Vec<Isometry3<f64>>,
+    /// One pose per [`ChainLink`], in [`Chain::links`] order.
+    pub links: Vec<Isometry3<f64>>,
+    /// The TCP.
+    pub tcp: Isometry3<f64>,
+}
+
+impl RobotModel {
+    /// The serial chain from link `base` down to link `tip` with an identity TCP and base pose.
+    ///
+    /// Errors: unknown base or tip, no chain between them, unsupported or mimic joints on the
+    /// path (floating, planar, spherical; limits were checked when the URDF was read).
+    pub fn chain(&self, base: &str, tip: &str) -> Result<Chain, ModelError> {
+        let base_i = self
+            .link_index(base)
+            .ok_or_else(|| ModelError::UnknownBase {
+                link: base.to_string(),
+                available: self.links.len(),
+            })?;
+        let tip_i = self.link_index(tip).ok_or_else(|| ModelError::UnknownTip {
+            link: tip.to_string(),
+            available: self.links.len(),
+        })?;
+        let path = self
+            .path(base_i, tip_i)
+            .ok_or_else(|| ModelError::NoChain {
+                base: base.to_string(),
+                tip: tip.to_string(),
+            })?;
+
+        // Walk the path, folding fixed joints into the next actuated joint's origin.
+        let mut joints = Vec::new();
+        // Frame and offset of every link met so far, by link index.
+        let mut placed: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; self.links.len()];
+        placed[base_i] = Some((0, Isometry3::identity()));
+        let mut pending = Isometry3::identity(); // pose of the current path link in the current frame
+        for &j in &path {
+            let joint = &self.joints[j];
+            if let Some(m) = &joint.mimic {
+                return Err(ModelError::MimicJoint {
+                    joint: joint.name.clone(),
+                    mimics: m.clone(),
+                });
+            }
+            let child = self.link_index(&joint.child).expect("validated tree");
+            match joint.kind {
+                JointKind::Fixed => {
+                    pending *= joint.origin;
+                    placed[child] = Some((joints.len(), pending));
+                }
+                JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic => {
+                    let origin = pending * joint.origin;
+                    let motion = if joint.kind == JointKind::Prismatic {
+                        Motion::Translation
+                    } else {
+                        Motion::Rotation
+                    };
+                    let axis_quat = origin.rotation.into_inner()
+                        * Quaternion::from_imag(joint.axis.into_inner());
+                    joints.push(ChainJoint {
+                        name: joint.name.clone(),
+                        kind: joint.kind,
+                        motion,
+                        axis: joint.axis,
+                        origin,
+                        limits: joint.limits,
+                        axis_quat,
+                    });
+                    pending = Isometry3::identity();
+                    placed[child] = Some((joints.len(), pending));
+                }
+                JointKind::Unsupported(kind) => {
+                    return Err(ModelError::UnsupportedJoint {
+                        joint: joint.name.clone(),
+                        kind,
+                    });
+                }
+            }
+        }
+
+        // Links attached to the path through fixed joints only, in either direction.
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for joint in self.joints.iter().filter(|j| j.kind == JointKind::Fixed) {
+                let p = self.link_index(&joint.parent).expect("validated tree");
+                let c = self.link_index(&joint.child).expect("validated tree");
+                match (placed[p], placed[c]) {
+                    (Some((f, off)), None) => {
+                        placed[c] = Some((f, off * joint.origin));
+                        changed = true;
+                    }
+                    (None, Some((f, off))) => {
+                        placed[p] = Some((f, off * joint.origin.inverse()));
+                        changed = true;
+                    }
+                    _ => {}
+                }
+            }
+        }
+
+        let mut links = Vec::new();
+        let mut tip_link = 0;
+        for (i, slot) in placed.iter().enumerate() {
+            if let Some((frame, offset)) = *slot {
+                if i == tip_i {
+                    tip_link = links.len();
+                }
+                let l = &self.links[i];
+                links.push(ChainLink {
+                    name: l.name.clone(),
+                    frame,
+                    offset,
+                    collision: l.collision.clone(),
+                    visual: l.visual.clone(),
+                });
+            }
+        }
+        let tcp_in_frame = links[tip_link].offset;
+        Ok(Chain {
+            base: base.to_string(),
+            tip: tip.to_string(),
+            joints,
+            links,
+            tip_link,
+            tcp: Isometry3::identity(),
+            base_pose: Isometry3::identity(),
+            tcp_in_frame,
+        })
+    }
+}
+
+impl Chain {
+    /// Sets the fixed TCP offset, a pose in the tip link's frame.
+    pub fn with_tcp(mut self, tcp: Isometry3<f64>) -> Self {
+        self.tcp = tcp;
+        self.tcp_in_frame = self.links[self.tip_link].offset * tcp;
+        self
+    }
+
+    /// Sets the pose of the base link in the world.
+    pub fn with_base_pose(mut self, base_pose: Isometry3<f64>) -> Self {
+        self.base_pose = base_pose;
+        self
+    }
+
+    pub fn base(&self) -> &str {
+        &self.base
+    }
+    pub fn tip(&self) -> &str {
+        &self.tip
+    }
+    pub fn tcp(&self) -> &Isometry3<f64> {
+        &self.tcp
+    }
+    pub fn base_pose(&self) -> &Isometry3<f64> {
+        &self.base_pose
+    }
+    /// Number of actuated joints.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+    /// The actuated joints, base to tip.
+    pub fn joints(&self) -> &[ChainJoint] {
+        &self.joints
+    }
+    /// The links of the rigid-body model.
+    pub fn links(&self) -> &[ChainLink] {
+        &self.links
+    }
+    /// Index of the link named `name` in [`Chain::links`].
+    pub fn link_index(&self, name: &str) -> Option<usize> {
+        self.links.iter().position(|l| l.name == name)
+    }
+    /// Names of the actuated joints, base to tip.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// Checks that `q` has one finite value per joint within the joint's limits.
+    pub fn validate_joints(&self, q: &[f64]) -> Result<(), JointsError> {
+        self.validate_finite(q)?;
+        for (i, (j, &v)) in self.joints.iter().zip(q).enumerate() {
+            if !j.limits.contains(v) {
+                return Err(JointsError::OutOfLimits {
+                    index: i,
+                    joint: j.name.clone(),
+                    position: v,
+                    min: j.limits.lower,
+                    max: j.limits.upper,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that `q` has one finite value per joint (limits not checked).
+    pub fn validate_finite(&self, q: &[f64]) -> Result<(), JointsError> {
+        if q.len() != self.dof() {
+            return Err(JointsError::WrongJointCount {
+                expected: self.dof(),
+                got: q.len(),
+            });
+        }
+        if let Some((i, &v)) = q.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(JointsError::NotFinite {
+                index: i,
+                joint: self.joints[i].name.clone(),
+                value: v,
+            });
+        }
+        Ok(())
+    }
+
+    /// An empty [`Frames`] sized for this chain, to be filled by [`Chain::frames_into`].
+    pub fn new_frames(&self) -> Frames {
+        Frames {
+            joints: vec![Isometry3::identity(); self.dof() + 1],
+            links: vec![Isometry3::identity(); self.links.len()],
+            tcp: Isometry3::identity(),
+        }
+    }
+
+    /// Forward kinematics of every frame, link and the TCP at `q`.
+    ///
+    /// # Panics
+    /// When `q.len() != self.dof()`; use [`Chain::validate_joints`] on untrusted input.
+    pub fn frames(&self, q: &[f64]) -> Frames {
+        let mut f = self.new_frames();
+        self.frames_into(q, &mut f);
+        f
+    }
+
+    /// [`Chain::frames`] into a reused buffer (no allocation).
+    pub fn frames_into(&self, q: &[f64], out: &mut Frames) {
+        self.joint_frames_into(q, &mut out.joints);
+        for (pose, link) in out.links.iter_mut().zip(&self.links) {
+            *pose = out.joints[link.frame] * link.offset;
+        }
+        out.tcp = out.joints[self.links[self.tip_link].frame] * self.tcp_in_frame;
+    }
+
+    /// The frames of the base and of each actuated joint after its motion (`dof + 1` poses).
+    pub fn joint_frames_into(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
+        assert_eq!(
+            q.len(),
+            self.dof(),
+            "joint configuration has the wrong length"
+        );
+        assert_eq!(
+            out.len(),
+            self.dof() + 1,
+            "frame buffer has the wrong length"
+        );
+        out[0] = self.base_pose;
+        for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate() {
+            let local = j.local_pose(qi);
+            out[i + 1] = out[i] * local;
+        }
+    }
+
+    /// The TCP pose at `q` (world frame).
+    pub fn tcp_pose(&self, q: &[f64]) -> Isometry3<f64> {
+        assert_eq!(
+            q.len(),
+            self.dof(),
+            "joint configuration has the wrong length"
+        );
+        let mut t = self.base_pose;
+        for (j, &qi) in self.joints.iter().zip(q) {
+            t *= j.local_pose(qi);
+        }
+        let tip_frame = self.links[self.tip_link].frame;
+        debug_assert_eq!(tip_frame, self.dof(), "the tip moves with the last joint");
+        t * self.tcp_in_frame
+    }
+
+    /// The geometric Jacobian (6 x dof) of the TCP at `q`: rows 0-2 map joint velocities to the
+    /// TCP's linear velocity, rows 3-5 to its angular velocity, both in the world frame.
+    pub fn tcp_jacobian(&self, q: &[f64]) -> Matrix6xX<f64> {
+        let mut frames = vec![Isometry3::identity(); self.dof() + 1];
+        self.joint_frames_into(q, &mut frames);
+        let tcp = frames[self.dof()] * self.tcp_in_frame;
+        let mut jac = Matrix6xX::zeros(self.dof());
+        self.point_jacobian_into(
+            &frames,
+            self.dof(),
+            &tcp.translation.vector.into(),
+            &mut jac,
+        );
+        jac
+    }
+
+    /// The geometric Jacobian (6 x dof) of a point fixed to link `link` (index into
+    /// [`Chain::links`]), given the joint frames from [`Chain::joint_frames_into`] and the point's
+    /// current world position. Columns of joints that do not move the link are zero.
+    pub fn link_point_jacobian(
+        &self,
+        frames: &[Isometry3<f64>],
+        link: usize,
+        point: &Point3<f64>,
+    ) -> Matrix6xX<f64> {
+        let mut jac = Matrix6xX::zeros(self.dof());
+        self.point_jacobian_into(frames, self.links[link].frame, point, &mut jac);
+        jac
+    }
+
+    /// The Jacobian of a world point moving with frame `frame` (0 = base, i + 1 = after joint i),
+    /// written into `jac` (6 x dof).
+    pub fn point_jacobian_into(
+        &self,
+        frames: &[Isometry3<f64>],
+        frame: usize,
+        point: &Point3<f64>,
+        jac: &mut Matrix6xX<f64>,
+    ) {
+        jac.fill(0.0);
+        for (i, j) in self.joints.iter().enumerate().take(frame) {
+            let f = &frames[i + 1];
+            let axis = f.rotation * j.axis.into_inner();
+            match j.motion {
+                Motion::Rotation => {
+                    let lin = axis.cross(&(point.coords - f.translation.vector));
+                    jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
+                    jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
+                }
+                Motion::Translation => {
+                    jac.fixed_view_mut::<3, 1>(0, i).copy_from(&axis);
+                }
+            }
+        }
+    }
+}
+
+impl ChainJoint {
+    /// Pose of this joint's frame after motion `q`, in the previous frame.
+    #[inline]
+    pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
+        match self.motion {
+            Motion::Rotation => {
+                let (s, c) = (0.5 * q).sin_cos();
+                let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
+                Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
+            }
+            Motion::Translation => {
+                let t = self.origin.translation.vector
+                    + self.origin.rotation * (self.axis.into_inner() * q);
+                Isometry3::from_parts(Translation3::from(t), self.origin.rotation)
+            }
+        }
+    }
+}

@@ -1,0 +1,128 @@
+//! Paden-Kahan style geometric subproblems (after Elias & Wen, "IK-Geo", 2022), the building
+//! blocks of the analytic UR solver. `k` is always a unit rotation axis; `rot(k, t)` rotates by
+//! `t` radians about it.
+
+use nalgebra::{Rotation3, Unit, Vector3};
+
+/// Below this a projected vector is treated as zero (the subproblem is degenerate).
+const DEGENERATE: f64 = 1e-12;
+/// How far outside [-1, 1] a cosine may be before a subproblem has no solution.
+pub(crate) const COS_SLACK: f64 = 1e-9;
+
+#[inline]
+pub(crate) fn rot(k: &Vector3<f64>, t: f64) -> Rotation3<f64> {
+    Rotation3::from_axis_angle(&Unit::new_unchecked(*k), t)
+}
+
+/// Subproblem 1: the angle `t` with `rot(k, t) p = q` (least squares when the components of `p`
+/// and `q` along `k` differ). `None` when `p` or `q` lies on the axis (any angle fits).
+#[inline]
+pub(crate) fn sp1(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Option<f64> {
+    let pp = p - k * k.dot(p);
+    let qp = q - k * k.dot(q);
+    if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
+        return None;
+    }
+    Some(k.dot(&pp.cross(&qp)).atan2(pp.dot(&qp)))
+}
+
+/// The solutions of subproblem 4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Sp4 {
+    /// Two angles (equal when the root is double).
+    Two(f64, f64),
+    /// No angle satisfies the equation.
+    None,
+    /// Every angle does (the left side does not depend on `t`).
+    Degenerate,
+}
+
+/// Subproblem 4: the angles `t` with `h . rot(k, t) p = d` (`h` need not be unit).
+#[inline]
+pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) -> Sp4 {
+    let kp = k.dot(p);
+    let a = h.dot(&(p - k * kp));
+    let b = h.dot(&k.cross(p));
+    let c = h.dot(k) * kp;
+    let r = a.hypot(b);
+    if r < DEGENERATE {
+        return Sp4::Degenerate;
+    }
+    let cos = (d - c) / r;
+    if cos.abs() > 1.0 + COS_SLACK {
+        return Sp4::None;
+    }
+    let phi = b.atan2(a);
+    let alpha = cos.clamp(-1.0, 1.0).acos();
+    Sp4::Two(phi + alpha, phi - alpha)
+}
+
+/// Wraps an angle into (-pi, pi].
+#[inline]
+pub(crate) fn wrap(t: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = t.rem_euclid(TAU);
+    if w > PI {
+        w - TAU
+    } else {
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn unit(rng: &mut impl Rng) -> Vector3<f64> {
+        Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize()
+    }
+
+    #[test]
+    fn subproblem_1_recovers_the_rotation_angle() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..1000 {
+            let k = unit(&mut rng);
+            let p = unit(&mut rng) * 0.7;
+            let t = rng.random_range(-3.1..3.1);
+            let q = rot(&k, t) * p;
+            let got = sp1(&k, &p, &q).unwrap();
+            assert!((wrap(got - t)).abs() < 1e-9, "{got} vs {t}");
+        }
+    }
+
+    #[test]
+    fn subproblem_4_solutions_satisfy_the_equation() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..1000 {
+            let (h, k, p) = (unit(&mut rng), unit(&mut rng), unit(&mut rng));
+            let t = rng.random_range(-3.1..3.1);
+            let d = h.dot(&(rot(&k, t) * p));
+            match sp4(&h, &k, &p, d) {
+                Sp4::Two(a, b) => {
+                    for s in [a, b] {
+                        assert!((h.dot(&(rot(&k, s) * p)) - d).abs() < 1e-9);
+                    }
+                    assert!(wrap(a - t).abs() < 1e-6 || wrap(b - t).abs() < 1e-6);
+                }
+                other => panic!("expected two solutions, got {other:?}"),
+            }
+        }
+        let z = Vector3::z();
+        assert_eq!(sp4(&z, &z, &Vector3::x(), 0.5), Sp4::Degenerate);
+        assert_eq!(sp4(&Vector3::x(), &z, &Vector3::x(), 2.0), Sp4::None);
+    }
+
+    #[test]
+    fn wrap_lands_in_minus_pi_to_pi() {
+        use std::f64::consts::PI;
+        assert!((wrap(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap(-0.5) + 0.5).abs() < 1e-15);
+        assert!((wrap(7.0) - (7.0 - 2.0 * PI)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,343 @@
+//! Closed-form inverse kinematics for arms of Universal Robots structure (UR3/5/10/16, CB and
+//! e-series, and any 6R chain of the same shape).
+//!
+//! The structure, read off the URDF at the zero configuration: joint axes 2, 3 and 4 parallel;
+//! axis 1 not parallel to them; axes 5 and 6 intersect, axis 5 not parallel to axis 2. No DH
+//! table is assumed: the solver works on the joint axes and points in the base frame (product of
+//! exponentials), so URDF joint origins, offsets and axis signs are used as they are. With
+//! `R_0i = rot(h1, q1) ... rot(hi, qi)`:
+//! - q1 (2 roots): `h2 . rot(h1, -q1) (p_05 - p_1) = h2 . (c56 - p_1)`, where `p_05` is the axis
+//!   5/6 intersection point, known from the goal (subproblem 4);
+//! - q5 (2 roots): `h2 . rot(h5, q5) h6 = h2 . R_01^T R_06 h6` (subproblem 4);
+//! - q6: `rot(h6, -q6) rot(h5, -q5) h2 = R_06^T R_01 h2` (subproblem 1; free at a wrist
+//!   singularity, where 0 is chosen);
+//! - q2 + q3 + q4 from the remaining rotation about h2 (subproblem 1);
+//! - q3 (2 roots) from the planar distance shoulder-to-wrist, q2 from its direction.
+//!
+//! Every root is expanded by the 2 pi branches that stay within the joint limits.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3, Vector6};
+
+use crate::chain::{Chain, Motion};
+use crate::ik_solver::{check_target, seed_or_middle, IkError, IkSolver, IkTolerances, Solutions};
+use crate::pose::pose_error;
+use crate::subproblems::{rot, sp1, sp4, wrap, Sp4};
+
+/// How far from parallel, intersecting, etc. the URDF may be and still count as UR structure
+/// (radians for directions, metres for the axis 5/6 intersection).
+pub const STRUCTURE_TOLERANCE: f64 = 1e-6;
+
+/// Closed-form solver for UR-structured chains. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct UrIk {
+    chain: Chain,
+    tolerances: IkTolerances,
+    h: [Vector3<f64>; 6],
+    p1: Vector3<f64>,
+    p12: Vector3<f64>,
+    p23: Vector3<f64>,
+    p34: Vector3<f64>,
+    p45: Vector3<f64>,
+    /// From the axis 5/6 intersection to the TCP, at zero configuration (base frame).
+    p6t: Vector3<f64>,
+    /// TCP orientation at the zero configuration (base frame).
+    r6t: Matrix3<f64>,
+    /// `h2 . (c56 - p1)`: the offset along the parallel axes.
+    d1: f64,
+    /// A unit vector perpendicular to h2, to read the q2 + q3 + q4 rotation from.
+    x_perp: Vector3<f64>,
+    /// Largest closed-form residual (metres plus radians) seen in the construction self-check.
+    model_residual: f64,
+    /// Refine roots with Newton steps on the full model (set when the URDF deviates from the
+    /// ideal structure by more than the tolerances allow).
+    polish: bool,
+}
+
+impl UrIk {
+    /// Builds the solver, or `IkError::NotUrStructure` naming the first structural test that
+    /// failed.
+    pub fn new(chain: Chain, tolerances: IkTolerances) -> Result<Self, IkError> {
+        tolerances.validate()?;
+        let fail = |reason: String| Err(IkError::NotUrStructure { reason });
+        if chain.dof() != 6 {
+            return fail(format!("it has {} actuated joints, not 6", chain.dof()));
+        }
+        if let Some(j) = chain.joints().iter().find(|j| j.motion != Motion::Rotation) {
+            return fail(format!("joint {:?} is not revolute", j.name));
+        }
+        // Joint axes and points in the base link frame at q = 0.
+        let mut t = Isometry3::identity();
+        let mut h = [Vector3::zeros(); 6];
+        let mut p = [Vector3::zeros(); 6];
+        for (i, j) in chain.joints().iter().enumerate() {
+            t *= j.local_pose(0.0);
+            h[i] = t.rotation * j.axis.into_inner();
+            p[i] = t.translation.vector;
+        }
+        let home = t * chain.tcp_in_frame;
+        let parallel = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm() < STRUCTURE_TOLERANCE;
+        let names = chain.joint_names();
+        for i in [2, 3] {
+            if !parallel(&h[1], &h[i]) {
+                return fail(format!(
+                    "axes of {:?} and {:?} are not parallel",
+                    names[1], names[i]
+                ));
+            }
+        }
+        // Use one direction for the three parallel axes (signs kept).
+        let h2 = h[1];
+        h[2] = h2 * h2.dot(&h[2]).signum();
+        h[3] = h2 * h2.dot(&h[3]).signum();
+        for (i, what) in [(0, "shoulder pan"), (4, "wrist 2")] {
+            if h[i].cross(&h2).norm() < 1e-3 {
+                return fail(format!(
+                    "axis of {:?} ({what}) is parallel to the shoulder lift axis",
+                    names[i]
+                ));
+            }
+        }
+        if h[5].cross(&h[4]).norm() < 1e-3 {
+            return fail(format!(
+                "axes of {:?} and {:?} are parallel",
+                names[4], names[5]
+            ));
+        }
+        // Closest points of axis lines 5 and 6.
+        let (c5, c6) = closest_points(&p[4], &h[4], &p[5], &h[5]);
+        if (c5 - c6).norm() > STRUCTURE_TOLERANCE {
+            return fail(format!(
+                "axes of {:?} and {:?} do not intersect (they pass {:.3e} m apart)",
+                names[4],
+                names[5],
+                (c5 - c6).norm()
+            ));
+        }
+        let c56 = 0.5 * (c5 + c6);
+        let x_perp = (h[0] - h2 * h2.dot(&h[0])).normalize();
+        let mut solver = UrIk {
+            tolerances,
+            h,
+            p1: p[0],
+            p12: p[1] - p[0],
+            p23: p[2] - p[1],
+            p34: p[3] - p[2],
+            p45: c56 - p[3],
+            p6t: home.translation.vector - c56,
+            r6t: home.rotation.to_rotation_matrix().into_inner(),
+            d1: h2.dot(&(c56 - p[0])),
+            x_perp,
+            model_residual: 0.0,
+            polish: false,
+            chain,
+        };
+        solver.model_residual = solver.self_check();
+        solver.polish = solver.model_residual > 1e-3 * tolerances.position.min(tolerances.rotation);
+        Ok(solver)
+    }
+
+    /// The largest closed-form residual found over seeded random configurations when the solver
+    /// was built (position error in metres plus rotation error in radians).
+    pub fn model_residual(&self) -> f64 {
+        self.model_residual
+    }
+
+    /// Whether roots are refined on the full model (see [`UrIk::model_residual`]).
+    pub fn polishes(&self) -> bool {
+        self.polish
+    }
+
+    fn self_check(&self) -> f64 {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+        let mut worst: f64 = 0.0;
+        let mut roots = Vec::new();
+        for _ in 0..64 {
+            let q: Vec<f64> = (0..6).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let target = self.chain.tcp_pose(&q);
+            roots.clear();
+            self.roots(&target, &mut roots);
+            for r in &roots {
+                let (dp, dr) = pose_error(&self.chain.tcp_pose(r), &target);
+                worst = worst.max(dp + dr);
+            }
+        }
+        worst
+    }
+
+    /// The closed-form roots for `target` (world frame), each joint in (-pi, pi], no limits
+    /// applied. Returns how many roots hit a singular subproblem (an arbitrary choice was made).
+    pub fn roots(&self, target: &Isometry3<f64>, out: &mut Vec<[f64; 6]>) -> usize {
+        let h = &self.h;
+        let tb = self.chain.base_pose().inverse() * target;
+        let r06 = tb.rotation.to_rotation_matrix().into_inner() * self.r6t.transpose();
+        let p05 = tb.translation.vector - r06 * self.p6t;
+        let x = p05 - self.p1;
+        let mut singular = 0;
+        let Sp4::Two(a, b) = sp4(&h[1], &h[0], &x, self.d1) else {
+            return 0;
+        };
+        for t1 in dedup2(a, b) {
+            let q1 = -t1;
+            let r01 = rot(&h[0], q1);
+            let w = r01.transpose().into_inner() * r06;
+            let Sp4::Two(a, b) = sp4(&h[1], &h[4], &h[5], h[1].dot(&(w * h[5]))) else {
+                continue;
+            };
+            let x1 = r01.transpose() * x;
+            for q5 in dedup2(a, b) {
+                let r45 = rot(&h[4], q5);
+                let v = r45.transpose() * h[1];
+                let target_v = w.transpose() * h[1];
+                let q6 = match sp1(&h[5], &v, &target_v) {
+                    Some(t) => -t,
+                    None => {
+                        singular += 1;
+                        0.0
+                    }
+                };
+                let r56 = rot(&h[5], q6);
+                let r14 = w * r56.transpose().into_inner() * r45.transpose().into_inner();
+                let q234 = sp1(&h[1], &self.x_perp, &(r14 * self.x_perp)).unwrap_or(0.0);
+                let delta = x1 - self.p12 - r14 * self.p45;
+                let k = &h[1];
+                let perp = |v: &Vector3<f64>| v - k * k.dot(v);
+                let (ap, bp, dp) = (perp(&self.p23), perp(&self.p34), perp(&delta));
+                let d = 0.5 * (dp.norm_squared() - ap.norm_squared() - bp.norm_squared());
+                let Sp4::Two(a, b) = sp4(&ap, k, &bp, d) else {
+                    continue;
+                };
+                for q3 in dedup2(a, b) {
+                    let u = self.p23 + rot(k, q3) * self.p34;
+                    let q2 = match sp1(k, &u, &delta) {
+                        Some(t) => t,
+                        None => {
+                            singular += 1;
+                            0.0
+                        }
+                    };
+                    let q4 = q234 - q2 - q3;
+                    out.push([wrap(q1), wrap(q2), wrap(q3), wrap(q4), wrap(q5), wrap(q6)]);
+                }
+            }
+        }
+        singular
+    }
+
+    /// Newton steps on the full model from `q` towards `target`.
+    fn refine(&self, q: &mut [f64; 6], target: &Isometry3<f64>) {
+        for _ in 0..3 {
+            let pose = self.chain.tcp_pose(q);
+            let e = pose_residual(&pose, target);
+            if e.norm() < 1e-14 {
+                return;
+            }
+            let j = self.chain.tcp_jacobian(q);
+            let j6: Matrix6<f64> = j.fixed_columns::<6>(0).into_owned();
+            if let Some(dq) = j6.lu().solve(&e) {
+                for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                    *qi += d;
+                }
+            }
+        }
+    }
+}
+
+/// The 6-vector (position error; rotation vector error) taking `pose` to `target`, world frame.
+pub(crate) fn pose_residual(pose: &Isometry3<f64>, target: &Isometry3<f64>) -> Vector6<f64> {
+    let dp = target.translation.vector - pose.translation.vector;
+    let dr = (target.rotation * pose.rotation.inverse()).scaled_axis();
+    Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+fn dedup2(a: f64, b: f64) -> impl Iterator<Item = f64> {
+    let same = wrap(a - b).abs() < 1e-12;
+    std::iter::once(a).chain((!same).then_some(b))
+}
+
+/// Closest points of the lines `p + s u` and `q + t v` (unit, non-parallel directions).
+fn closest_points(
+    p: &Vector3<f64>,
+    u: &Vector3<f64>,
+    q: &Vector3<f64>,
+    v: &Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let w = p - q;
+    let (b, d, e) = (u.dot(v), u.dot(&w), v.dot(&w));
+    let den = 1.0 - b * b;
+    let s = (b * e - d) / den;
+    let t = (e - b * d) / den;
+    (p + u * s, q + v * t)
+}
+
+impl IkSolver for UrIk {
+    fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    fn solve(&self, target: &Isometry3<f64>, seed: Option<&[f64]>) -> Result<Solutions, IkError> {
+        check_target(target)?;
+        let seed = seed_or_middle(&self.chain, seed)?;
+        let mut roots = Vec::with_capacity(8);
+        self.roots(target, &mut roots);
+        let mut out = Solutions::new(6);
+        let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
+        let joints = self.chain.joints();
+        for root in &mut roots {
+            if self.polish {
+                self.refine(root, target);
+                let (dp, dr) = pose_error(&self.chain.tcp_pose(root), target);
+                if dp + dr < best_p + best_r {
+                    (best_p, best_r) = (dp, dr);
+                }
+                if dp > self.tolerances.position || dr > self.tolerances.rotation {
+                    continue;
+                }
+            }
+            // Every branch q + 2 pi k of every joint that stays within its limits.
+            let mut branches: [[f64; 3]; 6] = [[0.0; 3]; 6];
+            let mut counts = [0usize; 6];
+            for i in 0..6 {
+                let l = &joints[i].limits;
+                for k in [-1.0, 0.0, 1.0] {
+                    let v = root[i] + k * TAU;
+                    if v >= l.lower && v <= l.upper {
+                        branches[i][counts[i]] = v;
+                        counts[i] += 1;
+                    }
+                }
+            }
+            let total: usize = counts.iter().product();
+            let mut q = [0.0; 6];
+            for mut n in 0..total {
+                for i in 0..6 {
+                    q[i] = branches[i][n % counts[i]];
+                    n /= counts[i];
+                }
+                if !out.contains_near(&q, 1e-9) {
+                    out.push(&q);
+                }
+            }
+        }
+        if out.is_empty() {
+            if best_p.is_infinite() {
+                // Not polished: the residual is that of the closest root, or the goal's distance
+                // from the workspace when no root exists.
+                (best_p, best_r) = roots
+                    .iter()
+                    .map(|r| pose_error(&self.chain.tcp_pose(r), target))
+                    .min_by(|a, b| (a.0 + a.1).total_cmp(&(b.0 + b.1)))
+                    .unwrap_or((f64::INFINITY, f64::INFINITY));
+            }
+            return Err(IkError::Unreachable {
+                position_error: best_p,
+                rotation_error: best_r,
+                attempts: 1,
+            });
+        }
+        out.sort_by_distance(&seed);
+        Ok(out)
+    }
+}

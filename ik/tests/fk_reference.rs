@@ -1,0 +1,104 @@
+//! Forward kinematics against Pinocchio 4.1 (test vectors made by tools/reference/fk_reference.py).
+
+mod common;
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use serde_json::Value;
+
+fn check_robot(name: &str) {
+    let path = common::repo_path(&format!("ik/tests/data/fk_reference_{name}.json"));
+    let data: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let chain = common::chain(name);
+    let names: Vec<String> = data["joint_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().into())
+        .collect();
+    assert_eq!(chain.joint_names(), names);
+    let cases = data["cases"].as_array().unwrap();
+    assert!(cases.len() >= 101);
+    let (mut worst_p, mut worst_r, mut compared) = (0.0f64, 0.0f64, 0usize);
+    for case in cases {
+        let q: Vec<f64> = case["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let frames = chain.frames(&q);
+        let reference = case["links"].as_object().unwrap();
+        for (link, pose) in chain.links().iter().zip(&frames.links) {
+            let r = &reference[&link.name];
+            let p: Vec<f64> = r["position"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let o: Vec<f64> = r["orientation"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let rot = UnitQuaternion::from_quaternion(Quaternion::new(o[3], o[0], o[1], o[2]));
+            worst_p =
+                worst_p.max((pose.translation.vector - Vector3::new(p[0], p[1], p[2])).norm());
+            worst_r = worst_r.max(pose.rotation.angle_to(&rot));
+            compared += 1;
+        }
+    }
+    assert!(
+        worst_p < 1e-9 && worst_r < 1e-9,
+        "{name}: worst position {worst_p:e} m, rotation {worst_r:e} rad"
+    );
+    assert!(compared >= 101 * chain.links().len());
+}
+
+#[test]
+fn ur10_link_frames_match_pinocchio() {
+    check_robot("ur10");
+}
+
+#[test]
+fn ur5_link_frames_match_pinocchio() {
+    check_robot("ur5");
+}
+
+#[test]
+fn panda_link_frames_match_pinocchio() {
+    check_robot("panda");
+}
+
+#[test]
+fn the_chain_model_holds_every_link_rigidly_attached_to_the_path() {
+    let names =
+        |c: &prophet_ik::Chain| c.links().iter().map(|l| l.name.clone()).collect::<Vec<_>>();
+    let ur = names(&common::chain("ur10"));
+    for l in [
+        "base_link",
+        "base_link_inertia",
+        "base",
+        "shoulder_link",
+        "wrist_3_link",
+        "flange",
+        "tool0",
+    ] {
+        assert!(ur.contains(&l.to_string()), "{l} missing from {ur:?}");
+    }
+    assert_eq!(ur.len(), 11);
+    let panda = names(&common::chain("panda"));
+    for l in [
+        "panda_link0_sc",
+        "panda_link7",
+        "panda_link8",
+        "panda_hand",
+        "panda_hand_sc",
+        "panda_hand_tcp",
+    ] {
+        assert!(panda.contains(&l.to_string()), "{l} missing from {panda:?}");
+    }
+    // The fingers hang on prismatic joints outside the base-to-tip path.
+    assert!(!panda.iter().any(|l| l.contains("finger")));
+}
