@@ -1,0 +1,1 @@
+//! Collision model, clearance, certified segment checks and QP repair (in progress).
