@@ -22,6 +22,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3, Vector6};
 
 use crate::chain::{Chain, Motion};
 use crate::ik_solver::{check_target, seed_or_middle, IkError, IkSolver, IkTolerances, Solutions};
+use crate::numeric_ik::{descend, NumericIkSettings};
 use crate::pose::pose_error;
 use crate::subproblems::{rot, sp1, sp4, wrap, Sp4};
 
@@ -322,14 +323,15 @@ impl IkSolver for UrIk {
             }
         }
         if out.is_empty() {
-            if best_p.is_infinite() {
-                // Not polished: the residual is that of the closest root, or the goal's distance
-                // from the workspace when no root exists.
-                (best_p, best_r) = roots
-                    .iter()
-                    .map(|r| pose_error(&self.chain.tcp_pose(r), target))
-                    .min_by(|a, b| (a.0 + a.1).total_cmp(&(b.0 + b.1)))
-                    .unwrap_or((f64::INFINITY, f64::INFINITY));
+            // No root within the limits: the best residual a limit-respecting descent from the
+            // seed reaches says how far off the pose is.
+            let settings = NumericIkSettings {
+                tolerances: self.tolerances,
+                ..Default::default()
+            };
+            let d = descend(&self.chain, &settings, target, &seed);
+            if d.position_error + d.rotation_error < best_p + best_r {
+                (best_p, best_r) = (d.position_error, d.rotation_error);
             }
             return Err(IkError::Unreachable {
                 position_error: best_p,

@@ -96,6 +96,14 @@ fn an_unreachable_pose_is_a_typed_error() {
     let chain = common::chain("ur10");
     let ik = UrIk::new(chain.clone(), IkTolerances::default()).unwrap();
     let far = nalgebra::Isometry3::translation(3.0, 0.0, 0.5);
-    let err = ik.solve(&far, None).unwrap_err();
-    assert_eq!(err.kind(), "unreachable");
+    match ik.solve(&far, None).unwrap_err() {
+        prophet_ik::IkError::Unreachable { position_error, .. } => {
+            // The UR10 reaches about 1.3 m from its shoulder; the target is 3 m out.
+            assert!(
+                position_error > 1.4 && position_error < 3.0,
+                "{position_error}"
+            );
+        }
+        other => panic!("expected Unreachable, got {other:?}"),
+    }
 }

@@ -1,0 +1,7 @@
+//! The `prophet` command line: subcommands print JSON on stdout (for people, scripts and tests),
+//! and exit 0 on success, 1 when there is no answer (no IK solution, no plan, unsafe), 2 on bad
+//! input, with `{"error": {"kind": ..., "message": ...}}` on stdout for 1 and 2.
+
+pub mod common;
+pub mod fk;
+pub mod ik;
