@@ -283,6 +283,19 @@ impl IkSolver for UrIk {
         let seed = seed_or_middle(&self.chain, seed)?;
         let mut roots = Vec::with_capacity(8);
         self.roots(target, &mut roots);
+        // Roots that coincide (a double root of a subproblem) are kept once; the 2 pi branches of
+        // distinct roots are then distinct, so they need no further comparison.
+        let mut kept = 0;
+        for i in 0..roots.len() {
+            let same = |a: &[f64; 6], b: &[f64; 6]| {
+                a.iter().zip(b).all(|(x, y)| wrap(x - y).abs() <= 1e-9)
+            };
+            if !roots[..kept].iter().any(|r| same(r, &roots[i])) {
+                roots[kept] = roots[i];
+                kept += 1;
+            }
+        }
+        roots.truncate(kept);
         let mut out = Solutions::new(6);
         let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
         let joints = self.chain.joints();
@@ -317,9 +330,7 @@ impl IkSolver for UrIk {
                     q[i] = branches[i][n % counts[i]];
                     n /= counts[i];
                 }
-                if !out.contains_near(&q, 1e-9) {
-                    out.push(&q);
-                }
+                out.push(&q);
             }
         }
         if out.is_empty() {
