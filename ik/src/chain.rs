@@ -42,6 +42,8 @@ pub struct ChainLink {
     pub frame: usize,
     /// Pose of the link in that frame.
     pub offset: Isometry3<f64>,
+    /// `offset` is exactly the identity (most links): FK copies the frame.
+    offset_is_identity: bool,
     pub collision: Vec<Geometry>,
     pub visual: Vec<Geometry>,
 }
@@ -181,6 +183,7 @@ impl RobotModel {
                     name: l.name.clone(),
                     frame,
                     offset,
+                    offset_is_identity: offset == Isometry3::identity(),
                     collision: l.collision.clone(),
                     visual: l.visual.clone(),
                 });
@@ -305,7 +308,11 @@ impl Chain {
     pub fn frames_into(&self, q: &[f64], out: &mut Frames) {
         self.joint_frames_into(q, &mut out.joints);
         for (pose, link) in out.links.iter_mut().zip(&self.links) {
-            *pose = out.joints[link.frame] * link.offset;
+            *pose = if link.offset_is_identity {
+                out.joints[link.frame]
+            } else {
+                out.joints[link.frame] * link.offset
+            };
         }
         out.tcp = out.joints[self.links[self.tip_link].frame] * self.tcp_in_frame;
     }
@@ -408,7 +415,8 @@ impl ChainJoint {
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                let (s, c) = (0.5 * q).sin_cos();
+                // libm's sincos shares the range reduction; std's sin_cos calls sin and cos.
+                let (s, c) = libm::sincos(0.5 * q);
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }

@@ -77,11 +77,12 @@ pub struct NumericIk {
 
 /// Where one descent ended.
 #[derive(Debug, Clone)]
-pub(crate) struct Descent {
+pub struct Descent {
     pub q: Vec<f64>,
     pub position_error: f64,
     pub rotation_error: f64,
     pub converged: bool,
+    pub iterations: usize,
 }
 
 impl NumericIk {
@@ -100,7 +101,10 @@ impl NumericIk {
     }
 }
 
-pub(crate) fn descend(
+/// Iterations without a 10 % error reduction after which a descent is abandoned.
+const STALL_ITERATIONS: usize = 12;
+
+pub fn descend(
     chain: &Chain,
     s: &NumericIkSettings,
     target: &Isometry3<f64>,
@@ -115,35 +119,55 @@ pub(crate) fn descend(
         .collect();
     let mut frames = vec![Isometry3::identity(); n + 1];
     let mut jac = Matrix6xX::zeros(n);
+    let mut dq = vec![0.0; n];
+    let (mut progress, mut stalled) = (f64::INFINITY, 0);
     let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
-    for _ in 0..=s.max_iterations {
+    for it in 0..=s.max_iterations {
         chain.joint_frames_into(&q, &mut frames);
         let tcp = frames[n] * chain.tcp_in_frame;
         let e: Vector6<f64> = pose_residual(&tcp, target);
         let (ep, er) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
         (best_p, best_r) = (ep, er);
+        // Give up on a descent that has stopped making progress (a local minimum or a limit):
+        // a restart elsewhere is cheaper.
+        if ep + er < 0.9 * progress {
+            (progress, stalled) = (ep + er, 0);
+        } else {
+            stalled += 1;
+            if stalled >= STALL_ITERATIONS {
+                break;
+            }
+        }
         if ep <= s.tolerances.position && er <= s.tolerances.rotation {
             return Descent {
                 q,
                 position_error: ep,
                 rotation_error: er,
                 converged: true,
+                iterations: it,
             };
         }
         chain.point_jacobian_into(&frames, n, &tcp.translation.vector.into(), &mut jac);
         // dq = J^T (J J^T + lambda I)^-1 e, lambda following the error (Sugihara 2011).
         let lambda = 0.5 * e.norm_squared() + s.damping;
-        let a: Matrix6<f64> = &jac * jac.transpose() + Matrix6::identity() * lambda;
-        let Some(y) = a.cholesky().map(|c| c.solve(&e)) else {
-            break;
-        };
-        let mut dq = jac.transpose() * y;
-        let largest = dq.amax();
-        if largest > s.max_step {
-            dq *= s.max_step / largest;
+        let mut a = Matrix6::identity() * lambda;
+        for c in jac.column_iter() {
+            a.ger(1.0, &c, &c, 1.0);
         }
-        for ((qi, d), j) in q.iter_mut().zip(dq.iter()).zip(joints) {
-            *qi = (*qi + d).clamp(j.limits.lower, j.limits.upper);
+        let Some(chol) = a.cholesky() else { break };
+        let y = chol.solve(&e);
+        let mut largest: f64 = 0.0;
+        for (d, c) in dq.iter_mut().zip(jac.column_iter()) {
+            *d = c.dot(&y);
+            largest = largest.max(d.abs());
+        }
+        let scale = if largest > s.max_step {
+            s.max_step / largest
+        } else {
+            1.0
+        };
+        for ((qi, d), j) in q.iter_mut().zip(&dq).zip(joints) {
+            *qi = (*qi + scale * d).clamp(j.limits.lower, j.limits.upper);
         }
     }
     Descent {
@@ -151,6 +175,7 @@ pub(crate) fn descend(
         position_error: best_p,
         rotation_error: best_r,
         converged: false,
+        iterations: s.max_iterations,
     }
 }
 
