@@ -1,1 +1,5 @@
-//! Collision model, clearance, certified segment checks and QP repair (in progress).
+//! Collision model, clearance, certified segment checks and QP repair for prophet.
+
+pub mod repair;
+pub mod scene;
+pub mod shape;
