@@ -1,0 +1,569 @@
+//! Distance queries in the world frame: clearance with witness, validity with early exit,
+//! per-link closest-obstacle features, and distance gradients for the active pairs.
+//!
+//! # Broad phase
+//! Each robot body's world AABB (its local AABB transformed) is tested against the obstacles'
+//! parry BVH; a subtree is pruned when the gap between AABBs is at least the best distance found
+//! so far (or the query's cutoff), so the cost grows about logarithmically with the number of
+//! obstacles. Self pairs are pruned the same way with their two AABBs.
+//!
+//! # Narrow phase
+//! parry's `contact` (GJK, EPA when penetrating) gives the signed distance, the two closest
+//! points and the normal. For a non-convex obstacle mesh (a `TriMesh`), a body that touches no
+//! triangle but lies inside the closed mesh is found with a point-containment test of an interior
+//! point of the body; it is reported with distance `-(gap to the surface)` and the normal pointing
+//! from the surface towards the body's interior point (moving out decreases the depth).
+//!
+//! # Gradient
+//! With the normal `n` pointing from body a's witness point to body b's, the distance
+//! `d = n . (p_b - p_a)` has `dd/dq = n^T (J_b(p_b) - J_a(p_a))` (linear rows of the point
+//! Jacobians; `J_b = 0` for obstacles).
+
+use std::cell::RefCell;
+
+use nalgebra::{Isometry3, Matrix6xX, Point3, Vector3};
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::partitioning::TraversalAction;
+use parry3d_f64::query;
+
+use crate::collision_model::Body;
+use crate::shape::{point_to_vector, to_point, to_pose, to_vector3};
+use crate::world::CollisionWorld;
+
+/// The closest pair of a query: which bodies, the two closest points (world frame), the unit
+/// normal from `point_a` towards `point_b`, and the signed distance (m; negative = penetration
+/// depth). `a` is always a robot body (link or attachment).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Witness {
+    pub a: Body,
+    pub b: Body,
+    pub point_a: Point3<f64>,
+    pub point_b: Point3<f64>,
+    pub normal: Vector3<f64>,
+    pub distance: f64,
+}
+
+impl Witness {
+    /// The witness of "nothing within range": distance `f64::INFINITY`.
+    pub fn none() -> Self {
+        Witness {
+            a: Body::Link(0),
+            b: Body::Link(0),
+            point_a: Point3::origin(),
+            point_b: Point3::origin(),
+            normal: Vector3::zeros(),
+            distance: f64::INFINITY,
+        }
+    }
+}
+
+/// A pair within the activation distance with the gradient of its distance w.r.t. q.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairDistance {
+    pub witness: Witness,
+    /// d(distance)/dq, one entry per joint (m/rad).
+    pub gradient: Vec<f64>,
+}
+
+/// Closest obstacle of one robot link or attachment (for the policy's observation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkFeature {
+    /// The link or attachment.
+    pub body: Body,
+    /// Distance to the closest obstacle (m), capped at [`FEATURE_RANGE`].
+    pub distance: f64,
+    /// Unit direction from the body towards that obstacle (zero beyond the range).
+    pub direction: Vector3<f64>,
+    /// The obstacle, when one is within range.
+    pub obstacle: Option<Body>,
+}
+
+/// Obstacles farther than this (m) are reported as "at range" in [`LinkFeature`]s.
+pub const FEATURE_RANGE: f64 = 2.0;
+
+/// Prediction distance used when a query has no finite cutoff (m).
+const FAR: f64 = 1.0e6;
+
+/// Per-thread buffers so that queries do not allocate.
+#[derive(Debug)]
+pub(crate) struct Scratch {
+    pub joints: Vec<Isometry3<f64>>,
+    pub poses: Vec<Pose>,
+    pub aabbs: Vec<Aabb>,
+    pub jac_a: Matrix6xX<f64>,
+    pub jac_b: Matrix6xX<f64>,
+    pub q: Vec<f64>,
+    pub speed_a: Vec<f64>,
+    pub speed_b: Vec<f64>,
+    pub speed_static: Vec<f64>,
+}
+
+impl Scratch {
+    fn new() -> Self {
+        Scratch {
+            joints: Vec::new(),
+            poses: Vec::new(),
+            aabbs: Vec::new(),
+            jac_a: Matrix6xX::zeros(0),
+            jac_b: Matrix6xX::zeros(0),
+            q: Vec::new(),
+            speed_a: Vec::new(),
+            speed_b: Vec::new(),
+            speed_static: Vec::new(),
+        }
+    }
+
+    fn fit(&mut self, dof: usize, bodies: usize) {
+        if self.joints.len() != dof + 1 {
+            self.joints = vec![Isometry3::identity(); dof + 1];
+            self.jac_a = Matrix6xX::zeros(dof);
+            self.jac_b = Matrix6xX::zeros(dof);
+            self.q = vec![0.0; dof];
+        }
+        if self.poses.len() != bodies {
+            self.poses = vec![Pose::IDENTITY; bodies];
+            self.aabbs = vec![Aabb::new_invalid(); bodies];
+            self.speed_a = vec![0.0; bodies];
+            self.speed_b = vec![0.0; bodies];
+            self.speed_static = vec![0.0; bodies];
+        }
+    }
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::new());
+}
+
+/// One pair's narrow-phase result (glam vectors, world frame).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hit {
+    pub dist: f64,
+    pub pa: Vector,
+    pub pb: Vector,
+    pub n: Vector,
+}
+
+/// Whether a pair whose AABB gap is `gap` cannot have a distance below `bound`: the gap bounds
+/// the distance from below only when positive (overlapping AABBs may hide any penetration).
+#[inline]
+pub(crate) fn prunable(gap: f64, bound: f64) -> bool {
+    gap > 0.0 && gap >= bound
+}
+
+/// Gap between two AABBs (0 when they overlap): a lower bound on the distance of their contents.
+#[inline]
+pub(crate) fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
+    let d = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
+    d.length()
+}
+
+impl CollisionWorld {
+    pub(crate) fn with_scratch<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            s.fit(self.dof(), self.bodies.len());
+            f(&mut s)
+        })
+    }
+
+    /// Forward kinematics of every body: world poses and AABBs into the scratch.
+    pub(crate) fn place_bodies(&self, q: &[f64], s: &mut Scratch) {
+        self.chain.joint_frames_into(q, &mut s.joints);
+        for (i, b) in self.bodies.iter().enumerate() {
+            let pose = to_pose(&(s.joints[b.frame] * b.local));
+            s.aabbs[i] = b.local_aabb.transform_by(&pose);
+            s.poses[i] = pose;
+        }
+    }
+
+    /// Signed distance of body `b` (at `pose`) to obstacle `o`, if not beyond `cutoff`.
+    #[inline]
+    pub(crate) fn body_obstacle(
+        &self,
+        b: usize,
+        pose: &Pose,
+        o: usize,
+        cutoff: f64,
+    ) -> Option<Hit> {
+        let body = &self.bodies[b];
+        let obs = &self.obstacles[o];
+        let c = query::contact(
+            pose,
+            body.shape.as_ref(),
+            &obs.world,
+            obs.shape.as_ref(),
+            cutoff,
+        );
+        let hit = match c {
+            Ok(Some(c)) => Some(Hit {
+                dist: c.dist,
+                pa: c.point1,
+                pb: c.point2,
+                n: c.normal1,
+            }),
+            Ok(None) => None,
+            // Unsupported pair: be conservative (in contact).
+            Err(_) => Some(Hit {
+                dist: f64::NEG_INFINITY,
+                pa: pose.translation,
+                pb: obs.world.translation,
+                n: Vector::ZERO,
+            }),
+        };
+        if obs.convex || matches!(hit, Some(h) if h.dist <= 0.0) {
+            return hit;
+        }
+        // Non-convex mesh: is the body entirely inside it?
+        let interior = pose.transform_point(point_to_vector(&body.interior_point));
+        let proj = obs.shape.project_point(&obs.world, interior, false);
+        if !proj.is_inside {
+            return hit;
+        }
+        let gap = match hit {
+            Some(h) => h.dist,
+            None => query::distance(pose, body.shape.as_ref(), &obs.world, obs.shape.as_ref())
+                .map(|d| d.distance)
+                .unwrap_or(0.0),
+        };
+        let out = interior - proj.point;
+        let n = if out.length() > 0.0 {
+            out.normalize()
+        } else {
+            Vector::Z
+        };
+        Some(Hit {
+            dist: -gap,
+            pa: interior,
+            pb: proj.point,
+            n,
+        })
+    }
+
+    /// Signed distance of a self pair, if not beyond `cutoff`.
+    #[inline]
+    pub(crate) fn body_body(&self, i: usize, j: usize, s: &Scratch, cutoff: f64) -> Option<Hit> {
+        let (a, b) = (&self.bodies[i], &self.bodies[j]);
+        match query::contact(
+            &s.poses[i],
+            a.shape.as_ref(),
+            &s.poses[j],
+            b.shape.as_ref(),
+            cutoff,
+        ) {
+            Ok(Some(c)) => Some(Hit {
+                dist: c.dist,
+                pa: c.point1,
+                pb: c.point2,
+                n: c.normal1,
+            }),
+            Ok(None) => None,
+            Err(_) => Some(Hit {
+                dist: f64::NEG_INFINITY,
+                pa: s.poses[i].translation,
+                pb: s.poses[j].translation,
+                n: Vector::ZERO,
+            }),
+        }
+    }
+
+    pub(crate) fn witness(&self, a: usize, b: Body, h: &Hit) -> Witness {
+        Witness {
+            a: self.bodies[a].owner,
+            b,
+            point_a: to_point(h.pa),
+            point_b: to_point(h.pb),
+            normal: to_vector3(h.n),
+            distance: h.dist,
+        }
+    }
+
+    /// Calls `f(body, obstacle)` for every checked body-obstacle pair whose AABB gap is below
+    /// `bound(body)`; `f` returns false to stop everything.
+    pub(crate) fn for_obstacles_near(
+        &self,
+        b: usize,
+        aabb: &Aabb,
+        mut bound: impl FnMut() -> f64,
+        mut f: impl FnMut(usize) -> bool,
+    ) -> bool {
+        let excluded = &self.excluded[b];
+        let mut go_on = true;
+        self.bvh.traverse(|node| {
+            if prunable(aabb_gap(&node.aabb(), aabb), bound()) {
+                return TraversalAction::Prune;
+            }
+            if let Some(o) = node.leaf_data() {
+                if !excluded.contains(&o) && !f(o as usize) {
+                    go_on = false;
+                    return TraversalAction::EarlyExit;
+                }
+            }
+            TraversalAction::Continue
+        });
+        go_on
+    }
+
+    /// The closest pair at the placed configuration with distance below `cutoff`.
+    pub(crate) fn closest(
+        &self,
+        s: &Scratch,
+        cutoff: f64,
+    ) -> Option<(usize, Body, Option<usize>, Hit)> {
+        let mut best = cutoff;
+        let mut found: Option<(usize, Body, Option<usize>, Hit)> = None;
+        for b in 0..self.bodies.len() {
+            let pose = s.poses[b];
+            let best_ref = std::cell::Cell::new(best);
+            self.for_obstacles_near(
+                b,
+                &s.aabbs[b],
+                || best_ref.get(),
+                |o| {
+                    if let Some(h) = self.body_obstacle(b, &pose, o, best_ref.get()) {
+                        if h.dist < best_ref.get() {
+                            best_ref.set(h.dist);
+                            found = Some((b, Body::Obstacle(o), None, h));
+                        }
+                    }
+                    true
+                },
+            );
+            best = best_ref.get();
+        }
+        for &(i, j) in &self.self_pairs {
+            let (i, j) = (i as usize, j as usize);
+            if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), best) {
+                continue;
+            }
+            if let Some(h) = self.body_body(i, j, s, best) {
+                if h.dist < best {
+                    best = h.dist;
+                    found = Some((i, self.bodies[j].owner, Some(j), h));
+                }
+            }
+        }
+        found
+    }
+
+    /// Minimum signed distance (m) over arm-scene pairs and checked self pairs at `q`, with the
+    /// witness of the closest pair; negative is penetration depth. `distance` is
+    /// `f64::INFINITY` when nothing is checked (no obstacles, no self pairs).
+    ///
+    /// # Panics
+    /// When `q.len() != self.dof()`.
+    pub fn clearance(&self, q: &[f64]) -> Witness {
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            match self.closest(s, FAR) {
+                Some((a, b, _, h)) => self.witness(a, b, &h),
+                None => Witness::none(),
+            }
+        })
+    }
+
+    /// Whether every checked pair is at least `margin` apart at `q` (stops at the first pair
+    /// closer than `margin`).
+    pub fn is_valid(&self, q: &[f64], margin: f64) -> bool {
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            self.valid_placed(s, margin)
+        })
+    }
+
+    pub(crate) fn valid_placed(&self, s: &Scratch, margin: f64) -> bool {
+        for b in 0..self.bodies.len() {
+            let pose = s.poses[b];
+            let ok = self.for_obstacles_near(
+                b,
+                &s.aabbs[b],
+                || margin,
+                |o| !matches!(self.body_obstacle(b, &pose, o, margin), Some(h) if h.dist < margin),
+            );
+            if !ok {
+                return false;
+            }
+        }
+        self.self_pairs.iter().all(|&(i, j)| {
+            let (i, j) = (i as usize, j as usize);
+            prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), margin)
+                || !matches!(self.body_body(i, j, s, margin), Some(h) if h.dist < margin)
+        })
+    }
+
+    /// For each robot link and attachment with geometry (in body order): the distance to its
+    /// closest obstacle (capped at [`FEATURE_RANGE`]) and the unit direction towards it.
+    pub fn link_features(&self, q: &[f64], out: &mut Vec<LinkFeature>) {
+        out.clear();
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            for b in 0..self.bodies.len() {
+                let owner = self.bodies[b].owner;
+                if out.last().map(|f| f.body) != Some(owner) {
+                    out.push(LinkFeature {
+                        body: owner,
+                        distance: FEATURE_RANGE,
+                        direction: Vector3::zeros(),
+                        obstacle: None,
+                    });
+                }
+                let feature = out.last_mut().expect("pushed");
+                let pose = s.poses[b];
+                let best = std::cell::Cell::new(feature.distance);
+                self.for_obstacles_near(
+                    b,
+                    &s.aabbs[b],
+                    || best.get(),
+                    |o| {
+                        if let Some(h) = self.body_obstacle(b, &pose, o, best.get()) {
+                            if h.dist < best.get() {
+                                best.set(h.dist);
+                                feature.distance = h.dist;
+                                feature.direction = to_vector3(h.n);
+                                feature.obstacle = Some(Body::Obstacle(o));
+                            }
+                        }
+                        true
+                    },
+                );
+            }
+        });
+    }
+
+    /// Gradient of a pair's distance w.r.t. q into `grad` (see the module doc).
+    pub(crate) fn pair_gradient(
+        &self,
+        s: &mut Scratch,
+        a: usize,
+        bj: Option<usize>,
+        h: &Hit,
+        grad: &mut [f64],
+    ) {
+        let n = to_vector3(h.n);
+        let fa = self.bodies[a].frame;
+        self.chain
+            .point_jacobian_into(&s.joints, fa, &to_point(h.pa), &mut s.jac_a);
+        match bj {
+            Some(j) => {
+                let fb = self.bodies[j].frame;
+                self.chain
+                    .point_jacobian_into(&s.joints, fb, &to_point(h.pb), &mut s.jac_b);
+            }
+            None => s.jac_b.fill(0.0),
+        }
+        for (k, g) in grad.iter_mut().enumerate() {
+            let ja = s.jac_a.fixed_view::<3, 1>(0, k);
+            let jb = s.jac_b.fixed_view::<3, 1>(0, k);
+            *g = n.dot(&(jb - ja));
+        }
+    }
+
+    /// Every checked pair (arm-scene and self) closer than `activation` (m) at `q`, with the
+    /// gradient of its distance w.r.t. q. Reuses the gradient buffers already in `out`.
+    pub fn active_pairs(&self, q: &[f64], activation: f64, out: &mut Vec<PairDistance>) {
+        let dof = self.dof();
+        let mut n = 0usize;
+        let mut emit = |w: Witness, out: &mut Vec<PairDistance>| -> usize {
+            if n < out.len() {
+                out[n].witness = w;
+                out[n].gradient.resize(dof, 0.0);
+            } else {
+                out.push(PairDistance {
+                    witness: w,
+                    gradient: vec![0.0; dof],
+                });
+            }
+            n += 1;
+            n - 1
+        };
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            for b in 0..self.bodies.len() {
+                let pose = s.poses[b];
+                let mut hits: smallvec_like::Hits = Default::default();
+                self.for_obstacles_near(
+                    b,
+                    &s.aabbs[b],
+                    || activation,
+                    |o| {
+                        if let Some(h) = self.body_obstacle(b, &pose, o, activation) {
+                            if h.dist < activation {
+                                hits.push((o, h));
+                            }
+                        }
+                        true
+                    },
+                );
+                for &(o, h) in hits.iter() {
+                    let k = emit(self.witness(b, Body::Obstacle(o), &h), out);
+                    let mut grad = std::mem::take(&mut out[k].gradient);
+                    self.pair_gradient(s, b, None, &h, &mut grad);
+                    out[k].gradient = grad;
+                }
+            }
+            for &(i, j) in &self.self_pairs {
+                let (i, j) = (i as usize, j as usize);
+                if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), activation) {
+                    continue;
+                }
+                if let Some(h) = self.body_body(i, j, s, activation) {
+                    if h.dist < activation {
+                        let owner = self.bodies[j].owner;
+                        let k = emit(self.witness(i, owner, &h), out);
+                        let mut grad = std::mem::take(&mut out[k].gradient);
+                        self.pair_gradient(s, i, Some(j), &h, &mut grad);
+                        out[k].gradient = grad;
+                    }
+                }
+            }
+        });
+        out.truncate(n);
+    }
+
+    /// The clearance at `q` with the gradient of the closest pair's distance w.r.t. q (zero
+    /// gradient when nothing is checked).
+    pub fn clearance_gradient(&self, q: &[f64]) -> (Witness, Vec<f64>) {
+        let mut grad = vec![0.0; self.dof()];
+        let w = self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            match self.closest(s, FAR) {
+                Some((a, b, bj, h)) => {
+                    self.pair_gradient(s, a, bj, &h, &mut grad);
+                    self.witness(a, b, &h)
+                }
+                None => Witness::none(),
+            }
+        });
+        (w, grad)
+    }
+}
+
+/// A tiny fixed-capacity-first list so that `active_pairs` does not allocate for the usual few
+/// hits per body.
+mod smallvec_like {
+    use super::Hit;
+
+    #[derive(Default)]
+    pub struct Hits {
+        fixed: [Option<(usize, Hit)>; 8],
+        len: usize,
+        more: Vec<(usize, Hit)>,
+    }
+
+    impl Hits {
+        pub fn push(&mut self, x: (usize, Hit)) {
+            if self.len < self.fixed.len() {
+                self.fixed[self.len] = Some(x);
+                self.len += 1;
+            } else {
+                self.more.push(x);
+            }
+        }
+        pub fn iter(&self) -> impl Iterator<Item = &(usize, Hit)> {
+            self.fixed[..self.len]
+                .iter()
+                .map(|x| x.as_ref().expect("filled"))
+                .chain(self.more.iter())
+        }
+    }
+}
