@@ -42,10 +42,31 @@ pub struct ChainLink {
     pub frame: usize,
     /// Pose of the link in that frame.
     pub offset: Isometry3<f64>,
-    /// `offset` is exactly the identity (most links): FK copies the frame.
-    offset_is_identity: bool,
+    /// Which shortcut FK may take for `offset`.
+    offset_kind: OffsetKind,
     pub collision: Vec<Geometry>,
     pub visual: Vec<Geometry>,
+}
+
+/// The shape of a fixed offset, so that FK skips the work an identity or a pure rotation needs
+/// none of (most link offsets in real URDFs are one or the other).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OffsetKind {
+    Identity,
+    Rotation,
+    General,
+}
+
+impl OffsetKind {
+    fn of(offset: &Isometry3<f64>) -> Self {
+        if offset.translation.vector != Vector3::zeros() {
+            OffsetKind::General
+        } else if offset.rotation == UnitQuaternion::identity() {
+            OffsetKind::Identity
+        } else {
+            OffsetKind::Rotation
+        }
+    }
 }
 
 /// A serial kinematic chain from a named base link to a named tip link, with a fixed tool centre
@@ -183,7 +204,7 @@ impl RobotModel {
                     name: l.name.clone(),
                     frame,
                     offset,
-                    offset_is_identity: offset == Isometry3::identity(),
+                    offset_kind: OffsetKind::of(&offset),
                     collision: l.collision.clone(),
                     visual: l.visual.clone(),
                 });
@@ -308,10 +329,13 @@ impl Chain {
     pub fn frames_into(&self, q: &[f64], out: &mut Frames) {
         self.joint_frames_into(q, &mut out.joints);
         for (pose, link) in out.links.iter_mut().zip(&self.links) {
-            *pose = if link.offset_is_identity {
-                out.joints[link.frame]
-            } else {
-                out.joints[link.frame] * link.offset
+            let frame = &out.joints[link.frame];
+            *pose = match link.offset_kind {
+                OffsetKind::Identity => *frame,
+                OffsetKind::Rotation => {
+                    Isometry3::from_parts(frame.translation, frame.rotation * link.offset.rotation)
+                }
+                OffsetKind::General => frame * link.offset,
             };
         }
         out.tcp = out.joints[self.links[self.tip_link].frame] * self.tcp_in_frame;
@@ -415,8 +439,7 @@ impl ChainJoint {
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                // libm's sincos shares the range reduction; std's sin_cos calls sin and cos.
-                let (s, c) = libm::sincos(0.5 * q);
+                let (s, c) = crate::trig::sin_cos(0.5 * q);
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }
