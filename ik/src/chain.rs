@@ -439,7 +439,8 @@ impl ChainJoint {
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                let (s, c) = crate::trig::sin_cos(0.5 * q);
+                // One shared range reduction (std's sin_cos calls sin and cos separately).
+                let (s, c) = libm::sincos(0.5 * q);
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }

@@ -7,7 +7,6 @@ pub mod numeric_ik;
 pub mod pose;
 pub mod robot;
 mod subproblems;
-pub mod trig;
 pub mod ur_ik;
 
 pub use chain::{Chain, ChainJoint, ChainLink, Frames, Motion};
