@@ -2,16 +2,30 @@
 //! blocks of the analytic UR solver. `k` is always a unit rotation axis; `rot(k, t)` rotates by
 //! `t` radians about it.
 
-use nalgebra::{Rotation3, Unit, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// Below this a projected vector is treated as zero (the subproblem is degenerate).
 const DEGENERATE: f64 = 1e-12;
 /// How far outside [-1, 1] a cosine may be before a subproblem has no solution.
 pub(crate) const COS_SLACK: f64 = 1e-9;
 
+/// Rodrigues' rotation matrix about unit axis `k` (one shared sin/cos evaluation).
 #[inline]
 pub(crate) fn rot(k: &Vector3<f64>, t: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(&Unit::new_unchecked(*k), t)
+    let (s, c) = libm::sincos(t);
+    let v = 1.0 - c;
+    let (x, y, z) = (k.x, k.y, k.z);
+    Rotation3::from_matrix_unchecked(Matrix3::new(
+        c + x * x * v,
+        x * y * v - z * s,
+        x * z * v + y * s,
+        y * x * v + z * s,
+        c + y * y * v,
+        y * z * v - x * s,
+        z * x * v - y * s,
+        z * y * v + x * s,
+        c + z * z * v,
+    ))
 }
 
 /// Subproblem 1: the angle `t` with `rot(k, t) p = q` (least squares when the components of `p`
@@ -23,7 +37,7 @@ pub(crate) fn sp1(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Optio
     if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
         return None;
     }
-    Some(k.dot(&pp.cross(&qp)).atan2(pp.dot(&qp)))
+    Some(libm::atan2(k.dot(&pp.cross(&qp)), pp.dot(&qp)))
 }
 
 /// The solutions of subproblem 4.
@@ -44,7 +58,7 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     let a = h.dot(&(p - k * kp));
     let b = h.dot(&k.cross(p));
     let c = h.dot(k) * kp;
-    let r = a.hypot(b);
+    let r = (a * a + b * b).sqrt();
     if r < DEGENERATE {
         return Sp4::Degenerate;
     }
@@ -52,21 +66,26 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     if cos.abs() > 1.0 + COS_SLACK {
         return Sp4::None;
     }
-    let phi = b.atan2(a);
-    let alpha = cos.clamp(-1.0, 1.0).acos();
+    let phi = libm::atan2(b, a);
+    let alpha = libm::acos(cos.clamp(-1.0, 1.0));
     Sp4::Two(phi + alpha, phi - alpha)
 }
 
-/// Wraps an angle into (-pi, pi].
+/// Wraps an angle into (-pi, pi]. Subproblem angles are sums of a few atan2 values, so a loop
+/// of subtractions is exact and cheaper than `rem_euclid` (an fmod call).
 #[inline]
-pub(crate) fn wrap(t: f64) -> f64 {
+pub(crate) fn wrap(mut t: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let w = t.rem_euclid(TAU);
-    if w > PI {
-        w - TAU
-    } else {
-        w
+    if !t.is_finite() {
+        return t;
     }
+    while t > PI {
+        t -= TAU;
+    }
+    while t <= -PI {
+        t += TAU;
+    }
+    t
 }
 
 #[cfg(test)]
@@ -116,6 +135,17 @@ mod tests {
         let z = Vector3::z();
         assert_eq!(sp4(&z, &z, &Vector3::x(), 0.5), Sp4::Degenerate);
         assert_eq!(sp4(&Vector3::x(), &z, &Vector3::x(), 2.0), Sp4::None);
+    }
+
+    #[test]
+    fn rot_is_the_axis_angle_rotation() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..1000 {
+            let k = unit(&mut rng);
+            let t = rng.random_range(-7.0..7.0);
+            let reference = Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(k), t);
+            assert!((rot(&k, t).matrix() - reference.matrix()).amax() < 1e-14);
+        }
     }
 
     #[test]

@@ -188,10 +188,10 @@ impl UrIk {
                 continue;
             };
             let x1 = r01.transpose() * x;
+            let target_v = w.transpose() * h[1];
             for q5 in dedup2(a, b) {
                 let r45 = rot(&h[4], q5);
                 let v = r45.transpose() * h[1];
-                let target_v = w.transpose() * h[1];
                 let q6 = match sp1(&h[5], &v, &target_v) {
                     Some(t) => -t,
                     None => {
