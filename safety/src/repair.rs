@@ -547,7 +547,8 @@ impl<'a, M: RepairModel + ?Sized> Window<'a, M> {
             .windows(2)
             .map(|w| {
                 let motion = max_abs_diff(&w[0], &w[1]);
-                ((motion / settings.waypoint_spacing).ceil() as usize).max(1)
+                // The tolerance keeps a segment of exactly the spacing in one piece.
+                ((motion / settings.waypoint_spacing - 1e-9).ceil() as usize).max(1)
             })
             .collect();
         let total: usize = pieces.iter().sum();
@@ -981,6 +982,14 @@ impl<'a, M: RepairModel + ?Sized> Window<'a, M> {
         let settings = DefaultSettings {
             verbose: false,
             time_limit: seconds.max(1e-3),
+            // Moderate accuracy suffices: the merit test accepts or rejects every step against
+            // the model and certification guards the result. Iterative refinement roughly
+            // doubled the solve time on 20-waypoint windows and the tighter default
+            // tolerances added iterations, with no change in outcome.
+            iterative_refinement_enable: false,
+            tol_gap_abs: 1e-6,
+            tol_gap_rel: 1e-6,
+            tol_feas: 1e-6,
             ..DefaultSettings::default()
         };
         let mut solver = DefaultSolver::new(&p, &c, &a, &b, &cones, settings).ok()?;
