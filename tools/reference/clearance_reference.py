@@ -61,8 +61,10 @@ REGION_LO = np.array([-1.3, -1.3, -0.3])
 REGION_HI = np.array([1.3, 1.3, 1.5])
 SIZE_LO, SIZE_HI = 0.03, 0.4  # full box sizes, cylinder/capsule lengths
 RADIUS_LO, RADIUS_HI = 0.015, 0.2  # sphere/cylinder/capsule radii (diameter 0.03-0.4)
-P_NEAR = 0.6  # share of obstacles placed against a link surface of one configuration
-GAP_LO, GAP_HI = -0.05, 0.1  # target gap to that surface point
+P_NEAR = 0.8  # share of obstacles placed against a link surface of one configuration
+GAP_LO, GAP_HI = -0.05, 0.1  # target gap to that surface point ...
+P_NEGATIVE_GAP = 0.4  # ... negative (penetrating) with this probability
+MAX_PLACEMENT_TRIES = 100  # redraws while an obstacle penetrates a non-anchor configuration
 
 # coal query: tight tolerances, duality-gap stopping criterion (absolute).
 GJK_TOL = 1e-12
@@ -316,30 +318,50 @@ def surface_point(rng, world_verts, tris):
     return a[k] + s * (b[k] - a[k]) + t * (c[k] - a[k]), cr[k] / area[k]
 
 
-def make_scene(rng, robot, name, kinds, meshes, n_obs_range):
+def penetrates(ob, cg, all_poses, skip):
+    """Whether the obstacle overlaps a link in any configuration except index skip (sign only)."""
+    req, tf = coal.DistanceRequest(), transform(pose_matrix(ob))
+    for k, poses in enumerate(all_poses):
+        if k == skip:
+            continue
+        for _, geoms in poses:
+            for pose, g in geoms:
+                if coal.distance(g[3], transform(pose), cg, tf, req, coal.DistanceResult()) < 0:
+                    return True
+    return False
+
+
+def make_scene(rng, robot, name, kinds, meshes, mesh_convex, n_obs_range):
+    """Obstacles: a share P_NEAR is placed against a link surface of one configuration (the
+    anchor, distinct per obstacle while possible) at a random gap; an obstacle is redrawn while it
+    penetrates any other configuration, so penetrations come from the anchors' negative gaps."""
     configs = [robot.random_q(rng) for _ in range(N_CONFIGS)]
+    all_poses = [robot.geometry_poses(qc) for qc in configs]
     n_obs = int(rng.integers(n_obs_range[0], n_obs_range[1] + 1))
-    obstacles = []
     shapes = [random_shape(rng, kinds, meshes) for _ in range(n_obs)]
     if meshes and not any("mesh" in s for s in shapes):
         shapes[0] = random_shape(rng, ["mesh"], meshes)
+    anchors = list(rng.permutation(N_CONFIGS))
+    obstacles = []
     for i, shape in enumerate(shapes):
-        ob = {"name": f"{next(iter(k for k in shape if not k.startswith('_')))}_{i}",
-              "pose": {"position": None, "orientation": random_quaternion(rng)}}
-        ob.update(shape)
-        if rng.uniform() < P_NEAR:
-            # Against a random link surface point of a random configuration of this scene.
-            k = int(rng.integers(N_CONFIGS))
-            poses = robot.geometry_poses(configs[k])
-            lname, geoms = poses[int(rng.integers(len(poses)))]
-            pose, g = geoms[0]
-            wv = g[1] @ pose[:3, :3].T + pose[:3, 3]
-            p, nrm = surface_point(rng, wv, g[2])
-            gap = rng.uniform(GAP_LO, GAP_HI)
-            centre = p + nrm * (gap + obstacle_support(ob, -nrm))
-        else:
-            centre = rng.uniform(REGION_LO, REGION_HI)
-        ob["pose"]["position"] = [float(v) for v in centre]
+        near = rng.uniform() < P_NEAR
+        k = int(anchors.pop()) if near and anchors else int(rng.integers(N_CONFIGS))
+        for attempt in range(MAX_PLACEMENT_TRIES):
+            ob = {"name": f"{next(iter(c for c in shape if not c.startswith('_')))}_{i}",
+                  "pose": {"position": None, "orientation": random_quaternion(rng)}}
+            ob.update(shape)
+            if near:
+                lname, geoms = all_poses[k][int(rng.integers(len(all_poses[k])))]
+                pose, g = geoms[0]
+                wv = g[1] @ pose[:3, :3].T + pose[:3, 3]
+                p, nrm = surface_point(rng, wv, g[2])
+                gap = rng.uniform(GAP_LO, 0.0) if rng.uniform() < P_NEGATIVE_GAP else rng.uniform(0.0, GAP_HI)
+                centre = p + nrm * (gap + obstacle_support(ob, -nrm))
+            else:
+                centre = rng.uniform(REGION_LO, REGION_HI)
+            ob["pose"]["position"] = [float(v) for v in centre]
+            if not penetrates(ob, coal_obstacle(ob, mesh_convex), all_poses, k if near else -1):
+                break
         obstacles.append(ob)
     scene = {
         "format": "prophet.scene/1",
@@ -352,7 +374,7 @@ def make_scene(rng, robot, name, kinds, meshes, n_obs_range):
             "base_pose": {"position": [0.0, 0.0, 0.0], "orientation": [0.0, 0.0, 0.0, 1.0]},
         },
         "start": [float(v) for v in configs[0]],
-        "obstacles": [{k: v for k, v in ob.items() if not k.startswith("_")} for ob in obstacles],
+        "obstacles": [{c: v for c, v in ob.items() if not c.startswith("_")} for ob in obstacles],
         "goals": [{"joints": [float(v) for v in configs[0]]}],
         "settings": {"clearance": 0.0},
     }
@@ -694,15 +716,16 @@ def main():
     with ctx.Pool(WORKERS) as pool:
         for label, n_scenes, kinds, n_obs_range, prefix in [
             ("primitives", N_SCENES, ["box", "sphere", "cylinder", "capsule"], (3, 12), "scene"),
-            ("meshes", N_MESH_SCENES, ["mesh", "box", "sphere", "cylinder", "capsule"], (3, 8),
+            ("meshes", N_MESH_SCENES, ["mesh"] * 4 + ["box", "sphere", "cylinder", "capsule"], (8, 12),
              "mesh_scene"),
         ]:
             meshes = [random_convex_mesh(rng, i) for i in range(N_MESHES)] if label == "meshes" else []
+            mesh_convex = [coal_convex(m["verts"]) for m in meshes]
             jobs = []
             for s in range(n_scenes):
                 name = f"{prefix}_{s:03d}"
                 scene, obstacles, configs = make_scene(rng, ROBOT, f"clearance_ref_{name}", kinds,
-                                                       meshes, n_obs_range)
+                                                       meshes, mesh_convex, n_obs_range)
                 write_scene(SCENES / f"{name}.json", scene)
                 jobs.append((f"clearance_scenes/{name}.json", obstacles, configs, meshes,
                              [SEED, 1 + (label == "meshes"), s]))
