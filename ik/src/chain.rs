@@ -83,6 +83,11 @@ pub struct Chain {
     tip_link: usize,
     tcp: Isometry3<f64>,
     base_pose: Isometry3<f64>,
+    /// The first joint with the base pose folded into its origin: FK starts from it, one
+    /// composition fewer.
+    first_in_world: Option<ChainJoint>,
+    /// Which shortcut FK may take for `tcp_in_frame`.
+    tcp_kind: OffsetKind,
     /// `links[tip_link].offset * tcp`, applied to the tip's frame.
     pub(crate) tcp_in_frame: Isometry3<f64>,
 }
@@ -219,8 +224,11 @@ impl RobotModel {
             tip_link,
             tcp: Isometry3::identity(),
             base_pose: Isometry3::identity(),
+            first_in_world: None,
+            tcp_kind: OffsetKind::of(&tcp_in_frame),
             tcp_in_frame,
-        })
+        }
+        .with_base_pose(Isometry3::identity()))
     }
 }
 
@@ -229,12 +237,22 @@ impl Chain {
     pub fn with_tcp(mut self, tcp: Isometry3<f64>) -> Self {
         self.tcp = tcp;
         self.tcp_in_frame = self.links[self.tip_link].offset * tcp;
+        self.tcp_kind = OffsetKind::of(&self.tcp_in_frame);
         self
     }
 
     /// Sets the pose of the base link in the world.
     pub fn with_base_pose(mut self, base_pose: Isometry3<f64>) -> Self {
         self.base_pose = base_pose;
+        self.first_in_world = self.joints.first().map(|j| {
+            let origin = base_pose * j.origin;
+            ChainJoint {
+                origin,
+                axis_quat: origin.rotation.into_inner()
+                    * Quaternion::from_imag(j.axis.into_inner()),
+                ..j.clone()
+            }
+        });
         self
     }
 
@@ -338,7 +356,14 @@ impl Chain {
                 OffsetKind::General => frame * link.offset,
             };
         }
-        out.tcp = out.joints[self.links[self.tip_link].frame] * self.tcp_in_frame;
+        let tip = &out.joints[self.links[self.tip_link].frame];
+        out.tcp = match self.tcp_kind {
+            OffsetKind::Identity => *tip,
+            OffsetKind::Rotation => {
+                Isometry3::from_parts(tip.translation, tip.rotation * self.tcp_in_frame.rotation)
+            }
+            OffsetKind::General => tip * self.tcp_in_frame,
+        };
     }
 
     /// The frames of the base and of each actuated joint after its motion (`dof + 1` poses).
@@ -354,7 +379,11 @@ impl Chain {
             "frame buffer has the wrong length"
         );
         out[0] = self.base_pose;
-        for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate() {
+        let Some(first) = &self.first_in_world else {
+            return;
+        };
+        out[1] = first.local_pose(q[0]);
+        for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate().skip(1) {
             let local = j.local_pose(qi);
             out[i + 1] = out[i] * local;
         }
@@ -367,12 +396,13 @@ impl Chain {
             self.dof(),
             "joint configuration has the wrong length"
         );
-        let mut t = self.base_pose;
-        for (j, &qi) in self.joints.iter().zip(q) {
+        let mut t = match &self.first_in_world {
+            Some(first) => first.local_pose(q[0]),
+            None => self.base_pose,
+        };
+        for (j, &qi) in self.joints.iter().zip(q).skip(1) {
             t *= j.local_pose(qi);
         }
-        let tip_frame = self.links[self.tip_link].frame;
-        debug_assert_eq!(tip_frame, self.dof(), "the tip moves with the last joint");
         t * self.tcp_in_frame
     }
 

@@ -102,3 +102,35 @@ fn the_chain_model_holds_every_link_rigidly_attached_to_the_path() {
     // The fingers hang on prismatic joints outside the base-to-tip path.
     assert!(!panda.iter().any(|l| l.contains("finger")));
 }
+
+#[test]
+fn a_base_pose_and_a_tcp_offset_move_the_frames_rigidly() {
+    use nalgebra::{Isometry3, Translation3};
+    let base = Isometry3::from_parts(
+        Translation3::new(0.3, -0.2, 0.7),
+        UnitQuaternion::from_euler_angles(0.1, -0.4, 2.0),
+    );
+    let tcp = Isometry3::from_parts(
+        Translation3::new(0.0, 0.01, 0.15),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5),
+    );
+    for name in ["ur10", "panda"] {
+        let plain = common::chain(name);
+        let moved = common::chain(name).with_base_pose(base).with_tcp(tcp);
+        let mut rng = common::rng(21);
+        for _ in 0..200 {
+            let q = common::random_q(&plain, &mut rng);
+            let (a, b) = (plain.frames(&q), moved.frames(&q));
+            for (pa, pb) in a.links.iter().zip(&b.links) {
+                let expected = base * pa;
+                assert!((expected.translation.vector - pb.translation.vector).norm() < 1e-12);
+                assert!(expected.rotation.angle_to(&pb.rotation) < 1e-12);
+            }
+            let expected_tcp = base * a.tcp * tcp;
+            assert!((expected_tcp.translation.vector - b.tcp.translation.vector).norm() < 1e-12);
+            assert!(
+                (moved.tcp_pose(&q).translation.vector - b.tcp.translation.vector).norm() < 1e-12
+            );
+        }
+    }
+}
