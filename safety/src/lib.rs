@@ -2,6 +2,7 @@
 
 pub mod clearance;
 pub mod collision_model;
+pub mod generate;
 pub mod repair;
 pub mod scene;
 pub mod shape;
