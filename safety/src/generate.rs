@@ -956,6 +956,12 @@ fn r4(x: f64) -> f64 {
     (x * 1e4).round() / 1e4
 }
 
+/// Rounds to 1 mm (heights of standing objects, so that half of it is exact at 0.1 mm and the
+/// object's bottom stays on its surface after rounding).
+fn mm(x: f64) -> f64 {
+    (x * 1e3).round() / 1e3
+}
+
 /// The world position of a point given in `frame`.
 fn place(frame: &Isometry3<f64>, local: Vector3<f64>) -> Vector3<f64> {
     (frame * nalgebra::Point3::from(local)).coords
@@ -1060,13 +1066,13 @@ fn table_layout(rng: &mut ChaCha8Rng) -> Layout {
 }
 
 fn shelf_layout(rng: &mut ChaCha8Rng) -> Layout {
-    let d = rng.random_range(0.6..0.8);
+    let d = mm(rng.random_range(0.6..0.8));
     let th: f64 = rng.random_range(-0.6..0.6);
-    let width = rng.random_range(0.8..1.0);
-    let depth = rng.random_range(0.3..0.4);
+    let width = mm(rng.random_range(0.8..1.0));
+    let depth = mm(rng.random_range(0.3..0.4));
     let boards = rng.random_range(2..=3usize);
-    let z0 = rng.random_range(0.05..0.25);
-    let gap = rng.random_range(0.30..0.38);
+    let z0 = mm(rng.random_range(0.05..0.25));
+    let gap = mm(rng.random_range(0.30..0.38));
     let thick = 0.02;
     let height = z0 + gap * (boards - 1) as f64 + thick / 2.0;
     let frame = Isometry3::from_parts(Translation3::new(d * th.cos(), d * th.sin(), 0.0), yaw(th));
@@ -1142,9 +1148,12 @@ fn shelf_layout(rng: &mut ChaCha8Rng) -> Layout {
 fn bin_layout(rng: &mut ChaCha8Rng) -> Layout {
     let (r, th): (f64, f64) = (rng.random_range(0.55..0.85), rng.random_range(-0.8..0.8));
     let yaw_angle = th + rng.random_range(-0.3..0.3);
-    let (len, wid) = (rng.random_range(0.35..0.5), rng.random_range(0.3..0.4));
-    let wall = rng.random_range(0.15..0.25);
-    let t = rng.random_range(0.01..0.02);
+    let (len, wid) = (
+        mm(rng.random_range(0.35..0.5)),
+        mm(rng.random_range(0.3..0.4)),
+    );
+    let wall = mm(rng.random_range(0.15..0.25));
+    let t = mm(rng.random_range(0.01..0.02));
     let frame = Isometry3::from_parts(
         Translation3::new(r * th.cos(), r * th.sin(), 0.0),
         yaw(yaw_angle),
@@ -1223,8 +1232,11 @@ fn bin_layout(rng: &mut ChaCha8Rng) -> Layout {
 fn window_layout(rng: &mut ChaCha8Rng) -> Layout {
     let d = rng.random_range(0.45..0.65);
     let th: f64 = rng.random_range(-0.5..0.5);
-    let (w, h) = (rng.random_range(0.28..0.36), rng.random_range(0.26..0.34));
-    let zc = rng.random_range(0.35..0.6);
+    let (w, h) = (
+        mm(rng.random_range(0.28..0.36)),
+        2.0 * mm(0.5 * rng.random_range(0.26..0.34)),
+    );
+    let zc = mm(rng.random_range(0.35..0.6));
     let (thick, wall_w, wall_h) = (0.04, 1.4, 1.1);
     let frame = Isometry3::from_parts(Translation3::new(d * th.cos(), d * th.sin(), 0.0), yaw(th));
     let put = |name: &str, y: f64, z: f64, sy: f64, sz: f64| {
@@ -1308,7 +1320,7 @@ fn sample_clutter(
     let name = format!("clutter_{k}");
     if let Some(region) = region {
         // Small boxes standing on the shelf board or the bin floor.
-        let h = size * rng.random_range(0.5..1.0);
+        let h = mm(size * rng.random_range(0.5..1.0));
         let local = Vector3::new(
             rng.random_range(region.x.0..region.x.1),
             rng.random_range(region.y.0..region.y.1),
@@ -1343,7 +1355,7 @@ fn sample_clutter(
     let spin = yaw(rng.random_range(-3.1..3.1));
     match rng.random_range(0..100) {
         0..40 => {
-            let h = size * rng.random_range(0.4..1.0);
+            let h = mm(size * rng.random_range(0.4..1.0));
             let (sx, sy) = (
                 size * rng.random_range(0.4..1.0),
                 size * rng.random_range(0.4..1.0),
@@ -1356,7 +1368,7 @@ fn sample_clutter(
             )
         }
         40..70 => {
-            let l = size;
+            let l = mm(size);
             let r = 0.5 * size * rng.random_range(0.2..0.5);
             object(
                 name,
@@ -1369,7 +1381,7 @@ fn sample_clutter(
             )
         }
         70..85 => {
-            let r = 0.5 * size;
+            let r = 0.5 * mm(size);
             let z = if rng.random_bool(0.5) {
                 r
             } else {
