@@ -64,6 +64,7 @@
 //! All randomness comes from one `ChaCha8Rng` seeded with `seed` on stream `index`; equal
 //! (family, seed, index, output folder, settings) give byte-identical files.
 
+use std::f64::consts::FRAC_PI_2;
 use std::fmt;
 use std::path::{Component, Path, PathBuf};
 use std::str::FromStr;
@@ -734,7 +735,7 @@ fn attempt(
     settings: &GeneratorSettings,
     rng: &mut ChaCha8Rng,
 ) -> Result<Result<Attempt, String>, GenerateError> {
-    let home = vec![0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+    let home = vec![0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0];
     let mut file = SceneFile {
         format: SCENE_FORMAT.to_string(),
         name: name.to_string(),
@@ -1023,7 +1024,7 @@ fn sample_start(rng: &mut ChaCha8Rng) -> Vec<f64> {
         rng.random_range(-2.6..-0.6),
         rng.random_range(0.5..2.6),
         rng.random_range(-2.5..-0.6),
-        -1.5708 + rng.random_range(-1.0..1.0),
+        -FRAC_PI_2 + rng.random_range(-1.0..1.0),
         rng.random_range(-3.1..3.1),
     ]
 }
@@ -1055,7 +1056,7 @@ fn table_layout(rng: &mut ChaCha8Rng) -> Layout {
         let a = radial * t.sin() - Vector3::z() * t.cos();
         candidates.push((pose(a, rng.random_range(-3.1..3.1)), 0.12));
         let side = yaw(rng.random_range(-0.4..0.4)) * radial;
-        let roll = if rng.random_bool(0.5) { 0.0 } else { 1.5708 } + rng.random_range(-0.2..0.2);
+        let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
         candidates.push((pose(side, roll), 0.12));
     }
     Layout {
@@ -1129,7 +1130,7 @@ fn shelf_layout(rng: &mut ChaCha8Rng) -> Layout {
                 rng.random_range(-0.15..0.15),
             )
             * inward;
-        let roll = if rng.random_bool(0.5) { 0.0 } else { 1.5708 } + rng.random_range(-0.2..0.2);
+        let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
         candidates.push((
             Isometry3::from_parts(
                 Translation3::from(site.coords),
@@ -1290,7 +1291,7 @@ fn window_layout(rng: &mut ChaCha8Rng) -> Layout {
                 rng.random_range(-0.15..0.15),
             )
             * inward;
-        let roll = if rng.random_bool(0.5) { 0.0 } else { 1.5708 } + rng.random_range(-0.2..0.2);
+        let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
         candidates.push((
             Isometry3::from_parts(
                 Translation3::from(site.coords),
@@ -1399,7 +1400,7 @@ fn sample_clutter(
             let l = (size * 2.0).max(0.1);
             let z = rng.random_range(0.15..0.7);
             // Horizontal: the capsule's local z turned into the horizontal plane.
-            let rotation = spin * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 1.5708);
+            let rotation = spin * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), FRAC_PI_2);
             object(
                 name,
                 horizontal + Vector3::new(0.0, 0.0, z),
