@@ -77,7 +77,9 @@ pub struct RepairSettings {
     /// between collocation points (and the linearisation error) stay above the margin. Default
     /// 0.01.
     pub buffer: f64,
-    /// Pairs closer than `margin + buffer + activation_distance` are linearised. Default 0.05.
+    /// Pairs closer than `margin + buffer + activation_distance` are linearised. Default 0.025
+    /// (0.05 gave the same success rates on the repair tests and a 20 % slower UR10
+    /// 20-waypoint benchmark).
     pub activation_distance: f64,
     /// Largest motion of any joint between consecutive waypoints of a repaired window (a QP
     /// constraint). Default 0.1 rad.
@@ -133,7 +135,7 @@ impl Default for RepairSettings {
     fn default() -> Self {
         Self {
             buffer: 0.01,
-            activation_distance: 0.05,
+            activation_distance: 0.025,
             max_step: 0.1,
             waypoint_spacing: 0.05,
             window_padding: 2,
