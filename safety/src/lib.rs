@@ -1,14 +1,23 @@
 //! Collision model, clearance, certified segment checks and QP repair for prophet.
 
+pub mod certify;
 pub mod clearance;
 pub mod collision_model;
 pub mod generate;
 pub mod repair;
 pub mod scene;
+pub mod segment;
 pub mod shape;
+pub mod trajectory;
 pub mod world;
 
+pub use certify::{
+    certify_path, certify_trajectory, check_files, Certificate, CheckError, CheckReport, Violation,
+    ViolationKind,
+};
 pub use clearance::{LinkFeature, PairDistance, Witness};
 pub use collision_model::Body;
 pub use scene::{Scene, SceneError};
+pub use segment::{SegmentCheck, SegmentSettings};
+pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};
 pub use world::{CollisionWorld, SafetyError};

@@ -1,0 +1,327 @@
+//! Certified continuous check of a straight joint-space segment by conservative advancement.
+//!
+//! # The bound
+//! On the segment `q(t) = qa + t (qb - qa)`, `t` in [0, 1], a point `p` of a robot body moves
+//! with speed `|dp/dt| <= sum_k |dq_k| dist(p, axis_k)` (revolute joints `k` upstream of the
+//! body; a prismatic joint adds `|dq_k|`). With the body's bounding sphere (centre `c`, radius
+//! `r`), `dist(p, axis_k) <= rho_k + r` where `rho_k` is the distance of `c` from joint k's axis.
+//! `rho_k` changes along the segment only through joints `m > k`, at a rate of at most
+//! `C_k = sum_{m>k} |dq_m| L_m`, where `L_m` bounds the distance of `c` from joint m's origin at
+//! every configuration (sum of the fixed link offsets, see `collision_model::joint_reach`). So
+//! over `[t, t + tau]` no point of the body moves farther than
+//!
+//! `D(tau) = min(A tau + B tau^2 / 2, A_s tau)`, with `A = sum_k |dq_k| (rho_k(t) + r)`,
+//! `B = sum_k |dq_k| C_k` and the static `A_s = sum_k |dq_k| (L_k + r)`.
+//!
+//! # Advancement
+//! At `t`, every checked pair with distance `d` (exact, from the narrow phase) allows the step
+//! `tau` with `D_a(tau) + D_b(tau) = d - margin` (`D_b = 0` for obstacles); the step taken is the
+//! smallest over the pairs. Pairs whose AABB gap already exceeds the reach of the current step
+//! need no exact distance. The segment is [`SegmentCheck::Safe`] when `t` reaches 1, and
+//! [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance` (default 1e-6 m) of the
+//! margin: configurations closer than `margin + tolerance` are reported unsafe, so the check is
+//! conservative by at most `tolerance`, and exact otherwise up to the bound and the narrow
+//! phase's accuracy (about 1e-9 m), not up to a sampling resolution.
+//!
+//! `t_end` of the unsafe interval is found by sampling forward from `t_start` at
+//! `interval_resolution` (a report for people and repair, not part of the certificate).
+
+use crate::clearance::{aabb_gap, prunable, Scratch, Witness};
+use crate::collision_model::Body;
+use crate::world::CollisionWorld;
+use prophet_ik::Motion;
+
+/// Settings of the certified segment check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentSettings {
+    /// A pair within `margin + tolerance` is unsafe (m, default 1e-6).
+    pub tolerance: f64,
+    /// Advancement steps before giving up and reporting unsafe (default 100,000).
+    pub max_steps: usize,
+    /// Sampling step in `t` used to find the end of an unsafe interval (default 1e-3).
+    pub interval_resolution: f64,
+}
+
+impl Default for SegmentSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-6,
+            max_steps: 100_000,
+            interval_resolution: 1e-3,
+        }
+    }
+}
+
+impl SegmentSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(format!(
+                "tolerance must be finite and > 0, got {}",
+                self.tolerance
+            ));
+        }
+        if self.max_steps == 0 {
+            return Err("max_steps must be > 0".into());
+        }
+        if !(self.interval_resolution > 0.0 && self.interval_resolution <= 1.0) {
+            return Err(format!(
+                "interval_resolution must be in (0, 1], got {}",
+                self.interval_resolution
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Result of a certified segment check.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SegmentCheck {
+    /// Proven: every configuration of the segment keeps at least `margin` from everything
+    /// checked.
+    Safe {
+        /// A certified lower bound of the clearance along the segment (>= margin).
+        min_clearance_lower_bound: f64,
+        /// The smallest exact distance met at the advancement points (an upper bound of the
+        /// segment's minimum clearance), with its `t` and witness; infinite when nothing came
+        /// into range.
+        min_clearance_seen: f64,
+        at_t: f64,
+        witness: Option<Witness>,
+        /// Advancement steps taken.
+        steps: usize,
+    },
+    /// Some configuration in `[t_start, t_end]` may come closer than `margin`; `witness` is the
+    /// pair at `t_start`.
+    Unsafe {
+        t_start: f64,
+        t_end: f64,
+        witness: Witness,
+    },
+}
+
+impl SegmentCheck {
+    pub fn is_safe(&self) -> bool {
+        matches!(self, SegmentCheck::Safe { .. })
+    }
+}
+
+/// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
+#[inline]
+fn step_for(a: f64, b: f64, a_s: f64, gap: f64) -> f64 {
+    let t1 = if b > 0.0 {
+        2.0 * gap / (a + (a * a + 2.0 * b * gap).sqrt())
+    } else if a > 0.0 {
+        gap / a
+    } else {
+        f64::INFINITY
+    };
+    let t2 = if a_s > 0.0 { gap / a_s } else { f64::INFINITY };
+    t1.max(t2)
+}
+
+/// `D(tau)` of a body.
+#[inline]
+fn reach_in(a: f64, b: f64, a_s: f64, tau: f64) -> f64 {
+    if !tau.is_finite() {
+        return f64::INFINITY;
+    }
+    (a * tau + 0.5 * b * tau * tau).min(a_s * tau)
+}
+
+impl CollisionWorld {
+    /// CERTIFIED: whether no configuration on the straight joint segment `qa -> qb` comes closer
+    /// than `margin` (m) to an obstacle or to a checked link (default [`SegmentSettings`]).
+    ///
+    /// # Panics
+    /// When `qa` or `qb` has the wrong length.
+    pub fn segment_is_safe(&self, qa: &[f64], qb: &[f64], margin: f64) -> SegmentCheck {
+        self.segment_is_safe_with(qa, qb, margin, &SegmentSettings::default())
+    }
+
+    /// [`CollisionWorld::segment_is_safe`] with explicit settings.
+    pub fn segment_is_safe_with(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        margin: f64,
+        settings: &SegmentSettings,
+    ) -> SegmentCheck {
+        assert_eq!(qa.len(), self.dof(), "qa has the wrong length");
+        assert_eq!(qb.len(), self.dof(), "qb has the wrong length");
+        self.with_scratch(|s| self.advance(s, qa, qb, margin, settings))
+    }
+
+    /// Per body at the placed configuration: `A`, `B`, `A_s` of the module doc into the scratch.
+    fn body_speeds(&self, s: &mut Scratch, qa: &[f64], qb: &[f64]) {
+        let joints = self.chain.joints();
+        for (bi, body) in self.bodies.iter().enumerate() {
+            let c = s.joints[body.frame] * body.sphere_center;
+            let r = body.sphere_radius;
+            let (mut a, mut b, mut a_s) = (0.0, 0.0, 0.0);
+            // Suffix sum of |dq_m| * L_m over m > k (C_k), built from the last joint down.
+            let mut c_k = 0.0;
+            for k in (0..body.frame).rev() {
+                let dqk = (qb[k] - qa[k]).abs();
+                match joints[k].motion {
+                    Motion::Rotation => {
+                        let f = &s.joints[k + 1];
+                        let axis = f.rotation * joints[k].axis.into_inner();
+                        let rho = (c - f.translation.vector).coords.cross(&axis).norm();
+                        a += dqk * (rho + r);
+                        a_s += dqk * (body.reach[k] + r);
+                        b += dqk * c_k;
+                        c_k += dqk * body.reach[k];
+                    }
+                    Motion::Translation => {
+                        a += dqk;
+                        a_s += dqk;
+                        c_k += dqk;
+                    }
+                }
+            }
+            s.speed_a[bi] = a;
+            s.speed_b[bi] = b;
+            s.speed_static[bi] = a_s;
+        }
+    }
+
+    fn advance(
+        &self,
+        s: &mut Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        margin: f64,
+        settings: &SegmentSettings,
+    ) -> SegmentCheck {
+        let tol = settings.tolerance;
+        let mut t = 0.0f64;
+        let mut seen = f64::INFINITY;
+        let mut seen_t = 0.0;
+        let mut seen_w: Option<Witness> = None;
+        let mut lower_bound = f64::INFINITY;
+        for step in 0..settings.max_steps {
+            for k in 0..qa.len() {
+                s.q[k] = qa[k] + t * (qb[k] - qa[k]);
+            }
+            let q = std::mem::take(&mut s.q);
+            self.place_bodies(&q, s);
+            s.q = q;
+            self.body_speeds(s, qa, qb);
+            let mut tau = 1.0 - t;
+            let mut unsafe_hit: Option<Witness> = None;
+
+            // Arm-scene pairs.
+            for bi in 0..self.bodies.len() {
+                let (a, b, a_s) = (s.speed_a[bi], s.speed_b[bi], s.speed_static[bi]);
+                let pose = s.poses[bi];
+                let tau_cell = std::cell::Cell::new(tau);
+                let bound = || reach_in(a, b, a_s, tau_cell.get()) + margin + tol;
+                self.for_obstacles_near(bi, &s.aabbs[bi], &bound, |o| {
+                    let cutoff = bound();
+                    if let Some(h) = self.body_obstacle(bi, &pose, o, cutoff) {
+                        if h.dist < seen {
+                            seen = h.dist;
+                            seen_t = t;
+                            seen_w = Some(self.witness(bi, Body::Obstacle(o), &h));
+                        }
+                        let gap = h.dist - margin;
+                        if gap <= tol {
+                            unsafe_hit = Some(self.witness(bi, Body::Obstacle(o), &h));
+                            return false;
+                        }
+                        let tp = step_for(a, b, a_s, gap);
+                        if tp < tau_cell.get() {
+                            tau_cell.set(tp);
+                        }
+                    }
+                    true
+                });
+                tau = tau_cell.get();
+                if unsafe_hit.is_some() {
+                    break;
+                }
+            }
+            // Self pairs.
+            if unsafe_hit.is_none() {
+                for &(i, j) in &self.self_pairs {
+                    let (i, j) = (i as usize, j as usize);
+                    let a = s.speed_a[i] + s.speed_a[j];
+                    let b = s.speed_b[i] + s.speed_b[j];
+                    let a_s = s.speed_static[i] + s.speed_static[j];
+                    let cutoff = reach_in(a, b, a_s, tau) + margin + tol;
+                    if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), cutoff) {
+                        continue;
+                    }
+                    if let Some(h) = self.body_body(i, j, s, cutoff) {
+                        let owner = self.bodies[j].owner;
+                        if h.dist < seen {
+                            seen = h.dist;
+                            seen_t = t;
+                            seen_w = Some(self.witness(i, owner, &h));
+                        }
+                        let gap = h.dist - margin;
+                        if gap <= tol {
+                            unsafe_hit = Some(self.witness(i, owner, &h));
+                            break;
+                        }
+                        tau = tau.min(step_for(a, b, a_s, gap));
+                    }
+                }
+            }
+            if let Some(w) = unsafe_hit {
+                let t_end = self.unsafe_end(s, qa, qb, t, margin, settings);
+                return SegmentCheck::Unsafe {
+                    t_start: t,
+                    t_end,
+                    witness: w,
+                };
+            }
+            // Every pair keeps at least margin over [t, t + tau] (the binding pair exactly
+            // reaches it unless the segment's end came first).
+            lower_bound = lower_bound.min(margin);
+            if t + tau >= 1.0 {
+                return SegmentCheck::Safe {
+                    min_clearance_lower_bound: lower_bound.max(margin),
+                    min_clearance_seen: seen,
+                    at_t: seen_t,
+                    witness: seen_w,
+                    steps: step + 1,
+                };
+            }
+            t += tau;
+        }
+        // Out of steps: conservative.
+        let w = seen_w.unwrap_or_else(Witness::none);
+        SegmentCheck::Unsafe {
+            t_start: t,
+            t_end: self.unsafe_end(s, qa, qb, t, margin, settings),
+            witness: w,
+        }
+    }
+
+    /// First sampled `t > t0` where the configuration is valid again (1 if none).
+    fn unsafe_end(
+        &self,
+        s: &mut Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        t0: f64,
+        margin: f64,
+        settings: &SegmentSettings,
+    ) -> f64 {
+        let mut t = t0;
+        while t < 1.0 {
+            t = (t + settings.interval_resolution).min(1.0);
+            for k in 0..qa.len() {
+                s.q[k] = qa[k] + t * (qb[k] - qa[k]);
+            }
+            let q = std::mem::take(&mut s.q);
+            self.place_bodies(&q, s);
+            s.q = q;
+            if self.valid_placed(s, margin) {
+                return t;
+            }
+        }
+        1.0
+    }
+}
