@@ -5,6 +5,12 @@
 //! waypoint is inserted before the SQP) and `window_padding = 19`, so the window is the whole
 //! 20-waypoint path; cycles through 16 seeded scenes. The model is the analytic one of the
 //! repair tests, so this measures the SQP and Clarabel alone.
+//!
+//! "ur10 20-waypoint window": the same on UR10 scenes of the repair tests (floor and 2-5
+//! primitive obstacles, margin 0.01 m): a straight 20-waypoint path, 0.05 rad largest joint
+//! motion per segment, between two configurations with clearance >= 0.015 m whose straight
+//! segment is unsafe, `window_padding = 19`; cycles through 8 seeded cases. This includes the
+//! world's distance queries, gradients and certified segment checks.
 
 use std::hint::black_box;
 
@@ -15,6 +21,10 @@ use rand::{Rng, SeedableRng};
 #[path = "../tests/repair_models/mod.rs"]
 mod repair_models;
 use repair_models::{Ball, PointRobot};
+
+#[allow(dead_code, unused_imports)]
+#[path = "../tests/repair_ur10.rs"]
+mod repair_ur10;
 
 /// A 20-waypoint straight path through a ball of radius 0.2 centred near its middle.
 fn point_robot_case(seed: u64) -> (PointRobot, Vec<Vec<f64>>) {
@@ -67,5 +77,62 @@ fn repair_benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, repair_benches);
+/// A 20-waypoint straight UR10 path (0.05 rad largest joint motion per segment) that is unsafe.
+fn ur10_case(seed: u64) -> (prophet_safety::CollisionWorld, Vec<Vec<f64>>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let world = repair_ur10::scene(&mut rng, seed, 2 + (seed as usize) % 4);
+    loop {
+        let a = repair_ur10::free_configuration(&mut rng, &world).expect("free configuration");
+        let direction: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let largest = direction.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let path: Vec<Vec<f64>> = (0..20)
+            .map(|i| {
+                let s = 0.05 * i as f64 / largest;
+                a.iter().zip(&direction).map(|(x, d)| x + s * d).collect()
+            })
+            .collect();
+        let (lower, upper) = world.limits();
+        let b = &path[19];
+        if (0..6).any(|j| b[j] < lower[j] || b[j] > upper[j])
+            || world.clearance(b).distance < 0.015
+            || world
+                .segment_is_safe(&path[0], b, repair_ur10::MARGIN)
+                .is_safe()
+        {
+            continue;
+        }
+        return (world, path);
+    }
+}
+
+fn ur10_benches(c: &mut Criterion) {
+    let settings = RepairSettings {
+        window_padding: 19,
+        ..RepairSettings::default()
+    };
+    let mut cases = Vec::new();
+    let mut seed = 0;
+    while cases.len() < 8 {
+        seed += 1;
+        let (world, path) = ur10_case(seed);
+        let result = repair(&world, &path, repair_ur10::MARGIN, &settings).unwrap();
+        eprintln!(
+            "ur10 case seed {seed}: {:?}, {} QP solves, {:?}",
+            result.status, result.iterations, result.elapsed
+        );
+        if result.status == RepairStatus::Repaired {
+            cases.push((world, path));
+        }
+    }
+    let mut i = 0;
+    c.bench_function("repair ur10 20-waypoint window", |b| {
+        b.iter(|| {
+            i = (i + 1) % cases.len();
+            let (world, path) = &cases[i];
+            black_box(repair(world, black_box(path), repair_ur10::MARGIN, &settings).unwrap())
+        })
+    });
+}
+
+criterion_group!(benches, repair_benches, ur10_benches);
 criterion_main!(benches);

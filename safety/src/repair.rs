@@ -1028,3 +1028,36 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
 }
+
+impl RepairModel for crate::world::CollisionWorld {
+    fn dof(&self) -> usize {
+        crate::world::CollisionWorld::dof(self)
+    }
+
+    fn joint_limits(&self) -> (Vec<f64>, Vec<f64>) {
+        let (lower, upper) = self.limits();
+        (lower.to_vec(), upper.to_vec())
+    }
+
+    fn active_constraints(&self, q: &[f64], activation: f64, out: &mut Vec<(f64, Vec<f64>)>) {
+        let mut pairs = Vec::new();
+        self.active_pairs(q, activation, &mut pairs);
+        out.clear();
+        out.extend(
+            pairs
+                .into_iter()
+                .map(|pair| (pair.witness.distance, pair.gradient)),
+        );
+    }
+
+    /// The certified check without the search for the end of an unsafe interval, which the
+    /// repair does not use (`interval_resolution` 1).
+    fn segment_is_safe(&self, qa: &[f64], qb: &[f64], margin: f64) -> bool {
+        let settings = crate::segment::SegmentSettings {
+            interval_resolution: 1.0,
+            ..Default::default()
+        };
+        self.segment_is_safe_with(qa, qb, margin, &settings)
+            .is_safe()
+    }
+}
