@@ -1,4 +1,9 @@
-//! prophet's planning pipeline (in progress): time parameterisation today; the goal handling,
-//! path sources and certification arrive with the planner issue.
+//! prophet's planning pipeline: goals to certified, time-parameterised trajectories.
 
+pub mod pipeline;
+pub mod rrt;
+pub mod settings;
 pub mod timing;
+
+pub use pipeline::{PlanError, PlanResult, PlanStatus, Planner};
+pub use settings::PlannerSettings;

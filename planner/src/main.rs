@@ -22,6 +22,14 @@ enum Command {
     Fk(cli::fk::FkArgs),
     /// Inverse kinematics of a TCP pose (JSON on stdout).
     Ik(cli::ik::IkArgs),
+    /// Plan a scene file: a certified, timed trajectory (prophet.trajectory/1).
+    Plan(cli::plan::PlanArgs),
+    /// Benchmark the planner on scene files: success, certification, timing per family.
+    Bench(cli::bench::BenchArgs),
+    /// Certify a trajectory file in a scene: exit 0 safe, 1 unsafe, 2 bad input.
+    Check(cli::check::CheckArgs),
+    /// Scene tools: `prophet scenes generate --family F --count N --seed S [-o DIR]`.
+    Scenes(cli::scenes::ScenesArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +51,10 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Fk(args) => cli::fk::run(args),
         Command::Ik(args) => cli::ik::run(args),
+        Command::Plan(args) => cli::plan::run(args),
+        Command::Bench(args) => cli::bench::run(args),
+        Command::Check(args) => cli::check::run(args),
+        Command::Scenes(args) => cli::scenes::run(args),
     };
     result.unwrap_or_else(|e| e.report())
 }

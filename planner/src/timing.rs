@@ -556,11 +556,12 @@ fn topp_ra(
         let (q, dq, ddq) = pieces[iv.piece].eval((iv.s0 + ds).min(iv.s1));
         let vel = &dq * sdot;
         let acc = &dq * u[i] + &ddq * (sdot * sdot);
+        // `+ 0.0` turns -0.0 into 0.0 (tidier output for people).
         points.push(TimedPoint {
             time: t,
             positions: q.as_slice().to_vec(),
-            velocities: vel.as_slice().to_vec(),
-            accelerations: acc.as_slice().to_vec(),
+            velocities: vel.iter().map(|v| v + 0.0).collect(),
+            accelerations: acc.iter().map(|a| a + 0.0).collect(),
         });
     }
     // Exact end point, at rest.

@@ -2,6 +2,10 @@
 //! and exit 0 on success, 1 when there is no answer (no IK solution, no plan, unsafe), 2 on bad
 //! input, with `{"error": {"kind": ..., "message": ...}}` on stdout for 1 and 2.
 
+pub mod bench;
+pub mod check;
 pub mod common;
 pub mod fk;
 pub mod ik;
+pub mod plan;
+pub mod scenes;

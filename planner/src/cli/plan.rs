@@ -1,0 +1,163 @@
+//! `prophet plan SCENE`: plan a scene file and write the trajectory (pinned format).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use prophet_planner::pipeline::GoalFailure;
+use prophet_planner::{PlanStatus, Planner, PlannerSettings};
+use prophet_safety::scene::Scene;
+use prophet_safety::CollisionWorld;
+use serde_json::{json, Value};
+
+use super::common::CliError;
+
+/// Plans a scene: certified, timed trajectory to any of its goals.
+#[derive(Debug, clap::Args)]
+pub struct PlanArgs {
+    /// Scene file (prophet.scene/1).
+    pub scene: PathBuf,
+    /// Write the trajectory here instead of stdout.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Plan to this goal only (index into the scene's goals).
+    #[arg(long)]
+    pub goal: Option<usize>,
+    /// Planning time budget in seconds.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_limit: f64,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn load_scene(path: &std::path::Path) -> Result<(Scene, CollisionWorld), CliError> {
+    let scene = Scene::from_file(path).map_err(|e| {
+        let mut detail = json!({"file": e.file().display().to_string()});
+        if let Some(f) = e.field() {
+            detail["field"] = json!(f);
+        }
+        CliError::bad_input(e.kind(), e.to_string()).with_detail(detail)
+    })?;
+    let world = CollisionWorld::from_scene(&scene)
+        .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
+    Ok((scene, world))
+}
+
+fn failure_json(f: &GoalFailure) -> Value {
+    match f {
+        GoalFailure::Unreachable {
+            position_error,
+            rotation_error,
+        } => {
+            json!({"reason": "unreachable", "position_error": position_error, "rotation_error": rotation_error})
+        }
+        GoalFailure::InCollision {
+            solutions,
+            pair,
+            distance,
+        } => {
+            json!({"reason": "in_collision", "ik_solutions": solutions, "pair": [pair.0, pair.1], "distance": distance})
+        }
+        GoalFailure::Invalid { message } => json!({"reason": "invalid", "message": message}),
+        other => json!({"reason": format!("{other:?}")}),
+    }
+}
+
+pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
+    let (scene, world) = load_scene(&args.scene)?;
+    if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
+        return Err(CliError::bad_input(
+            "bad_arguments",
+            "--time-limit must be a positive number of seconds",
+        ));
+    }
+    let goals = match args.goal {
+        Some(g) if g >= scene.goals.len() => {
+            return Err(CliError::bad_input(
+                "bad_arguments",
+                format!("--goal {g}: the scene has {} goal(s)", scene.goals.len()),
+            ))
+        }
+        Some(g) => vec![scene.goals[g].clone()],
+        None => scene.goals.clone(),
+    };
+    let settings = PlannerSettings {
+        time_limit: Duration::from_secs_f64(args.time_limit),
+        seed: args.seed,
+        ..Default::default()
+    };
+    let planner = Planner::new(world.chain(), settings)
+        .map_err(|e| CliError::bad_input("invalid_settings", e.to_string()))?;
+    let result = planner
+        .plan(&world, &scene.start, &goals, scene.clearance)
+        .map_err(|e| CliError::bad_input("bad_input", e.to_string()))?;
+    let t = &result.timings;
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let stages = json!({"validate_us": us(t.validate), "ik_us": us(t.ik), "path_us": us(t.path),
+                        "certify_us": us(t.certify), "timing_us": us(t.timing)});
+    match &result.status {
+        PlanStatus::Solved => {}
+        PlanStatus::InvalidStart { message } => {
+            return Err(CliError::no_answer("invalid_start", message.clone()))
+        }
+        PlanStatus::InvalidGoal { failures } => {
+            let detail = json!({"goals": failures.iter().map(failure_json).collect::<Vec<_>>()});
+            return Err(CliError::no_answer(
+                "invalid_goal",
+                "no goal is reachable without collision",
+            )
+            .with_detail(detail));
+        }
+        PlanStatus::NoPath { tried } => {
+            return Err(CliError::no_answer(
+                "no_path",
+                format!("no certified path within {} s", args.time_limit),
+            )
+            .with_detail(json!({"tried": tried, "stages": stages})))
+        }
+        other => return Err(CliError::no_answer(other.kind(), format!("{other:?}"))),
+    }
+    let traj = result
+        .trajectory
+        .as_ref()
+        .expect("solved plans carry a trajectory");
+    // Goal index in the scene's numbering.
+    let goal_index = args.goal.unwrap_or(result.goal_index.expect("solved"));
+    let source = result.source.clone().expect("solved");
+    let min_clearance = result.min_clearance.expect("solved");
+    let out = json!({
+        "format": "prophet.trajectory/1",
+        "joint_names": world.chain().joint_names(),
+        "points": traj.points.iter().map(|p| json!({
+            "positions": p.positions, "velocities": p.velocities,
+            "accelerations": p.accelerations, "time_from_start": p.time})).collect::<Vec<_>>(),
+        "goal_index": goal_index,
+        "report": {
+            "source": source,
+            "min_clearance": min_clearance,
+            "planning_time_us": us(t.total),
+            "stages": stages,
+            "duration_s": traj.duration(),
+            "waypoints": result.path.as_ref().map_or(0, Vec::len),
+            "goal_candidates": result.candidates,
+        }
+    });
+    let text = serde_json::to_string_pretty(&out).expect("JSON");
+    match &args.output {
+        Some(path) => std::fs::write(path, text + "\n").map_err(|e| {
+            CliError::bad_input("unwritable_output", format!("{}: {e}", path.display()))
+        })?,
+        None => println!("{text}"),
+    }
+    eprintln!(
+        "prophet plan: reached goal {goal_index} via {source}; min clearance {min_clearance:.4} m; duration {:.3} s; planning {:.0} us (ik {:.0}, path {:.0}, certify {:.0}, timing {:.0})",
+        traj.duration(),
+        us(t.total),
+        us(t.ik),
+        us(t.path),
+        us(t.certify),
+        us(t.timing)
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,725 @@
+//! The planning pipeline: goals (poses or joint configurations) to a certified, timed trajectory.
+//!
+//! 1. The start is validated (joint count, limits, collision-free at the scene clearance).
+//! 2. Goals become joint-goal candidates: pose goals through IK (the closed-form UR solver when
+//!    the chain has UR structure, else damped least squares), keeping collision-free solutions;
+//!    all candidates are ranked by joint distance from the start.
+//! 3. Path sources are tried in order until one returns a path: the learned policy (when
+//!    plugged in), the trajectory optimiser (straight line and via-point seeds, solved by the
+//!    safety crate's SQP), the sampler (RRT-Connect over certified segments, then shortcutting).
+//! 4. The path is certified segment by segment; nothing uncertified leaves the planner.
+//! 5. It is timed within the joint limits and sampled; the sampled trajectory (its straight
+//!    segments between samples, which is what a controller executes) is certified again. When
+//!    the blends of the timing fail that check, the path is timed without blends, which keeps
+//!    every sample on the certified path.
+
+use std::time::{Duration, Instant};
+
+use prophet_ik::{Chain, IkError, IkSolver, NumericIk, UrIk};
+use prophet_safety::repair::{repair, RepairSettings, RepairStatus};
+use prophet_safety::scene::{Goal, GoalTarget};
+use prophet_safety::{CollisionWorld, SegmentCheck};
+
+use crate::rrt::{rrt_connect, shortcut, RrtOutcome, RrtSettings, Space};
+use crate::settings::PlannerSettings;
+use crate::timing::{parameterize, TimedTrajectory, TimingSettings};
+
+/// Whether `a` and `b` both lie (within 1e-12 rad) on one segment of `path`; `hint` is where the
+/// search starts (samples come in path order).
+fn common_segment(path: &[Vec<f64>], a: &[f64], b: &[f64], hint: &mut usize) -> Option<usize> {
+    let on = |i: usize, q: &[f64]| {
+        let (p0, p1) = (&path[i], &path[i + 1]);
+        let d: Vec<f64> = p1.iter().zip(p0).map(|(x, y)| x - y).collect();
+        let dd: f64 = d.iter().map(|x| x * x).sum();
+        if dd == 0.0 {
+            return false;
+        }
+        let t = q
+            .iter()
+            .zip(p0)
+            .zip(&d)
+            .map(|((x, y), d)| (x - y) * d)
+            .sum::<f64>()
+            / dd;
+        (-1e-12..=1.0 + 1e-12).contains(&t)
+            && q.iter()
+                .zip(p0)
+                .zip(&d)
+                .map(|((x, y), d)| (x - y - t * d).powi(2))
+                .sum::<f64>()
+                <= 1e-24
+    };
+    for i in *hint..path.len().saturating_sub(1) {
+        if on(i, a) && on(i, b) {
+            *hint = i;
+            return Some(i);
+        }
+    }
+    None
+}
+
+/// Wall-clock time of each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimings {
+    pub validate: Duration,
+    pub ik: Duration,
+    pub path: Duration,
+    pub certify: Duration,
+    pub timing: Duration,
+    pub total: Duration,
+}
+
+/// Why one goal could not be used.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum GoalFailure {
+    /// No IK solution within the joint limits; the best residual found.
+    Unreachable {
+        position_error: f64,
+        rotation_error: f64,
+    },
+    /// Every IK solution (or the joint goal) is closer than the clearance to something.
+    InCollision {
+        solutions: usize,
+        pair: (String, String),
+        distance: f64,
+    },
+    /// A joint goal outside the limits or of the wrong length.
+    Invalid { message: String },
+}
+
+/// How a plan ended.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum PlanStatus {
+    /// A certified, timed trajectory to goal `goal_index`.
+    Solved,
+    /// The start is out of limits or closer than the clearance to something.
+    InvalidStart { message: String },
+    /// No goal is usable; the reason for each, in goal order.
+    InvalidGoal { failures: Vec<GoalFailure> },
+    /// Usable goals, but no source found a certified path within the budget.
+    NoPath { tried: Vec<String> },
+}
+
+impl PlanStatus {
+    /// A short machine-readable name.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PlanStatus::Solved => "solved",
+            PlanStatus::InvalidStart { .. } => "invalid_start",
+            PlanStatus::InvalidGoal { .. } => "invalid_goal",
+            PlanStatus::NoPath { .. } => "no_path",
+        }
+    }
+}
+
+/// The outcome of [`Planner::plan`].
+#[derive(Debug, Clone)]
+pub struct PlanResult {
+    pub status: PlanStatus,
+    /// The certified, timed trajectory (`Solved` only).
+    pub trajectory: Option<TimedTrajectory>,
+    /// The certified geometric path it was timed from.
+    pub path: Option<Vec<Vec<f64>>>,
+    /// Which goal was reached.
+    pub goal_index: Option<usize>,
+    /// What produced the path: "policy", "optimizer" or "sampler", with "+repair" when the QP
+    /// repaired it.
+    ///
+    /// Certification: the final path's every segment and every chord of the sampled trajectory
+    /// that leaves the path are checked by `CollisionWorld::segment_is_safe` before a result is
+    /// `Solved`.
+    pub source: Option<String>,
+    /// The smallest exact clearance met along the certified trajectory (metres): at the samples
+    /// and at the configurations the segment certification evaluated. The certificate itself
+    /// guarantees at least the scene's clearance everywhere in between.
+    pub min_clearance: Option<f64>,
+    pub timings: StageTimings,
+    /// Joint-goal candidates that were tried.
+    pub candidates: usize,
+}
+
+/// Why planning could not start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    #[error("invalid planner settings: {0}")]
+    InvalidSettings(String),
+    #[error("bad input: {0}")]
+    BadInput(String),
+}
+
+/// A joint-goal candidate: which goal it reaches and the configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    pub goal: usize,
+    pub q: Vec<f64>,
+}
+
+/// A found path: waypoints from the start to `candidates[candidate]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoundPath {
+    pub path: Vec<Vec<f64>>,
+    pub candidate: usize,
+    pub repaired: bool,
+    /// The source certified every segment with the safety crate (the straight line, the SQP and
+    /// the sampler do; a learned policy does not). The planner certifies the final trajectory
+    /// either way.
+    pub certified: bool,
+}
+
+/// A source of paths, tried in order by the planner.
+pub trait PathSource: Send + Sync + std::fmt::Debug {
+    /// "policy", "optimizer", "sampler".
+    fn name(&self) -> &'static str;
+    /// A path (not necessarily certified: the planner certifies and repairs it) from `start` to
+    /// one of the candidates, or `None`.
+    fn find(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        candidates: &[Candidate],
+        deadline: Instant,
+    ) -> Option<FoundPath>;
+}
+
+/// What a source may use: the world, the clearance and the settings.
+#[derive(Debug)]
+pub struct Context<'a> {
+    pub world: &'a CollisionWorld,
+    pub margin: f64,
+    pub settings: &'a PlannerSettings,
+}
+
+impl Context<'_> {
+    /// Whether every segment of `path` is certified at the margin.
+    pub fn path_is_certified(&self, path: &[Vec<f64>]) -> bool {
+        path.windows(2).all(|s| {
+            self.world
+                .segment_is_safe(&s[0], &s[1], self.margin)
+                .is_safe()
+        })
+    }
+
+    /// Repairs `path` with the safety crate's SQP within `deadline`; `Some` only when certified.
+    pub fn repair(&self, path: &[Vec<f64>], deadline: Instant) -> Option<Vec<Vec<f64>>> {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return None;
+        }
+        let settings = RepairSettings {
+            max_time: left.min(self.settings.repair.max_time),
+            ..self.settings.repair.clone()
+        };
+        let result = repair(self.world, path, self.margin, &settings).ok()?;
+        match result.status {
+            RepairStatus::Repaired | RepairStatus::AlreadySafe => result.path,
+            _ => None,
+        }
+    }
+}
+
+/// The trajectory optimiser: straight joint-space lines to the candidates, then via-point seeds,
+/// each solved by the SQP of the safety crate.
+#[derive(Debug, Clone, Default)]
+pub struct OptimizerSource;
+
+impl PathSource for OptimizerSource {
+    fn name(&self) -> &'static str {
+        "optimizer"
+    }
+
+    fn find(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        candidates: &[Candidate],
+        deadline: Instant,
+    ) -> Option<FoundPath> {
+        // The optimiser keeps at most `optimizer_share` of what is left for itself, so that the
+        // sampler always gets its turn.
+        let left = deadline.saturating_duration_since(Instant::now());
+        let deadline = Instant::now() + left.mul_f64(ctx.settings.optimizer_share);
+        // Straight lines first: often the answer in open cells, and cheap to certify.
+        for (i, c) in candidates.iter().enumerate() {
+            let path = vec![start.to_vec(), c.q.clone()];
+            if ctx.path_is_certified(&path) {
+                return Some(FoundPath {
+                    path,
+                    candidate: i,
+                    repaired: false,
+                    certified: true,
+                });
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+        }
+        // The SQP from the straight line, then from via points lifted in the first joints (the
+        // shoulder usually clears an obstacle by going over or around it).
+        let (lo, hi) = ctx.world.limits();
+        for (i, c) in candidates.iter().enumerate().take(3) {
+            let mut seeds = vec![vec![start.to_vec(), c.q.clone()]];
+            let mid: Vec<f64> = start.iter().zip(&c.q).map(|(a, b)| 0.5 * (a + b)).collect();
+            for (joint, offset) in [(1usize, -0.6), (1, 0.6), (0, 0.8), (0, -0.8)] {
+                if joint < mid.len() {
+                    let mut via = mid.clone();
+                    via[joint] = (via[joint] + offset).clamp(lo[joint], hi[joint]);
+                    seeds.push(vec![start.to_vec(), via, c.q.clone()]);
+                }
+            }
+            for seed in seeds {
+                if Instant::now() >= deadline {
+                    return None;
+                }
+                if let Some(path) = ctx.repair(&seed, deadline) {
+                    return Some(FoundPath {
+                        path,
+                        candidate: i,
+                        repaired: false,
+                        certified: true,
+                    });
+                }
+            }
+        }
+        None
+    }
+}
+
+/// The sampler: RRT-Connect over certified segments to all candidates at once, shortcut.
+#[derive(Debug, Clone, Default)]
+pub struct SamplerSource;
+
+/// The world as the sampler sees it: limits as bounds, validity at the margin.
+struct WorldSpace<'a> {
+    world: &'a CollisionWorld,
+    margin: f64,
+}
+
+impl Space for WorldSpace<'_> {
+    fn dof(&self) -> usize {
+        self.world.dof()
+    }
+    fn bounds(&self) -> (&[f64], &[f64]) {
+        self.world.limits()
+    }
+    fn is_valid(&self, q: &[f64]) -> bool {
+        self.world.is_valid(q, self.margin)
+    }
+    fn segment_is_valid(&self, a: &[f64], b: &[f64]) -> bool {
+        self.world.segment_is_safe(a, b, self.margin).is_safe()
+    }
+}
+
+impl PathSource for SamplerSource {
+    fn name(&self) -> &'static str {
+        "sampler"
+    }
+
+    fn find(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        candidates: &[Candidate],
+        deadline: Instant,
+    ) -> Option<FoundPath> {
+        let space = WorldSpace {
+            world: ctx.world,
+            margin: ctx.margin,
+        };
+        let goals: Vec<Vec<f64>> = candidates.iter().map(|c| c.q.clone()).collect();
+        let settings = RrtSettings {
+            seed: ctx.settings.seed,
+            ..ctx.settings.rrt.clone()
+        };
+        match rrt_connect(&space, start, &goals, &settings, deadline) {
+            RrtOutcome::Found { mut path, goal, .. } => {
+                shortcut(
+                    &space,
+                    &mut path,
+                    settings.shortcut_attempts,
+                    settings.seed,
+                    deadline,
+                );
+                Some(FoundPath {
+                    path,
+                    candidate: goal,
+                    repaired: false,
+                    certified: true,
+                })
+            }
+            _ => None,
+        }
+    }
+}
+
+/// The planner for one robot chain: IK solver, limits and path sources built once.
+#[derive(Debug)]
+pub struct Planner {
+    settings: PlannerSettings,
+    ik: IkKind,
+    vmax: Vec<f64>,
+    amax: Vec<f64>,
+    sources: Vec<Box<dyn PathSource>>,
+}
+
+#[derive(Debug)]
+enum IkKind {
+    Ur(Box<UrIk>),
+    Numeric(Box<NumericIk>),
+}
+
+impl IkKind {
+    fn solver(&self) -> &dyn IkSolver {
+        match self {
+            IkKind::Ur(s) => s.as_ref(),
+            IkKind::Numeric(s) => s.as_ref(),
+        }
+    }
+}
+
+impl Planner {
+    /// A planner for `chain` (which must be the chain of the worlds it will plan in) with the
+    /// default sources: optimiser, then sampler.
+    pub fn new(chain: &Chain, settings: PlannerSettings) -> Result<Self, PlanError> {
+        settings.validate().map_err(PlanError::InvalidSettings)?;
+        let ik = match UrIk::new(chain.clone(), settings.ik_tolerances) {
+            Ok(ur) => IkKind::Ur(Box::new(ur)),
+            Err(IkError::NotUrStructure { .. }) => {
+                let s = prophet_ik::NumericIkSettings {
+                    tolerances: settings.ik_tolerances,
+                    seed: settings.seed,
+                    ..settings.numeric_ik.clone()
+                };
+                IkKind::Numeric(Box::new(
+                    NumericIk::new(chain.clone(), s)
+                        .map_err(|e| PlanError::InvalidSettings(e.to_string()))?,
+                ))
+            }
+            Err(e) => return Err(PlanError::InvalidSettings(e.to_string())),
+        };
+        let vmax = chain
+            .joints()
+            .iter()
+            .map(|j| if j.limits.velocity.is_finite() { j.limits.velocity } else { 1.0 } * settings.velocity_scaling)
+            .collect();
+        let amax = chain
+            .joints()
+            .iter()
+            .map(|j| {
+                let a = j.limits.acceleration;
+                (if a.is_finite() {
+                    a
+                } else {
+                    settings.default_acceleration_limit
+                }) * settings.acceleration_scaling
+            })
+            .collect();
+        Ok(Planner {
+            settings,
+            ik,
+            vmax,
+            amax,
+            sources: vec![Box::new(OptimizerSource), Box::new(SamplerSource)],
+        })
+    }
+
+    /// Puts `source` first (the learned policy plugs in here).
+    pub fn with_first_source(mut self, source: Box<dyn PathSource>) -> Self {
+        self.sources.insert(0, source);
+        self
+    }
+
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.settings
+    }
+
+    /// The velocity and acceleration limits the trajectory keeps (after scaling).
+    pub fn limits(&self) -> (&[f64], &[f64]) {
+        (&self.vmax, &self.amax)
+    }
+
+    /// Plans from `start` to any of `goals` in `world`, keeping `margin` metres of clearance.
+    ///
+    /// Errors only when planning cannot start (wrong joint count, non-finite values, a negative
+    /// margin); every other outcome is a [`PlanStatus`] in the result.
+    pub fn plan(
+        &self,
+        world: &CollisionWorld,
+        start: &[f64],
+        goals: &[Goal],
+        margin: f64,
+    ) -> Result<PlanResult, PlanError> {
+        let t0 = Instant::now();
+        let deadline = t0 + self.settings.time_limit;
+        let chain = world.chain();
+        if !(margin.is_finite() && margin >= 0.0) {
+            return Err(PlanError::BadInput(format!(
+                "clearance {margin} must be finite and non-negative"
+            )));
+        }
+        chain
+            .validate_finite(start)
+            .map_err(|e| PlanError::BadInput(format!("start: {e}")))?;
+        if goals.is_empty() {
+            return Err(PlanError::BadInput("no goals".into()));
+        }
+        let mut timings = StageTimings::default();
+        let mut result = PlanResult {
+            status: PlanStatus::Solved,
+            trajectory: None,
+            path: None,
+            goal_index: None,
+            source: None,
+            min_clearance: None,
+            timings,
+            candidates: 0,
+        };
+        let finish = |mut r: PlanResult, mut timings: StageTimings, status: PlanStatus| {
+            timings.total = t0.elapsed();
+            r.timings = timings;
+            r.status = status;
+            Ok(r)
+        };
+
+        // 1. The start.
+        if let Err(e) = chain.validate_joints(start) {
+            timings.validate = t0.elapsed();
+            return finish(
+                result,
+                timings,
+                PlanStatus::InvalidStart {
+                    message: e.to_string(),
+                },
+            );
+        }
+        if !world.is_valid(start, margin) {
+            let w = world.clearance(start);
+            let message = format!(
+                "start is {:.4} m from {} to {} (clearance {margin} m required)",
+                w.distance,
+                world.name(w.a),
+                world.name(w.b)
+            );
+            timings.validate = t0.elapsed();
+            return finish(result, timings, PlanStatus::InvalidStart { message });
+        }
+        timings.validate = t0.elapsed();
+
+        // 2. Goals to candidates.
+        let t_ik = Instant::now();
+        let (candidates, failures) = self.candidates(world, start, goals, margin)?;
+        timings.ik = t_ik.elapsed();
+        result.candidates = candidates.len();
+        if candidates.is_empty() {
+            return finish(result, timings, PlanStatus::InvalidGoal { failures });
+        }
+
+        // 3. Path sources.
+        let ctx = Context {
+            world,
+            margin,
+            settings: &self.settings,
+        };
+        let t_path = Instant::now();
+        let mut tried = Vec::new();
+        let mut found = None;
+        for source in &self.sources {
+            tried.push(source.name().to_string());
+            if let Some(f) = source.find(&ctx, start, &candidates, deadline) {
+                found = Some((source.name(), f));
+                break;
+            }
+            if Instant::now() >= deadline {
+                break;
+            }
+        }
+        timings.path = t_path.elapsed();
+        let Some((name, mut f)) = found else {
+            return finish(result, timings, PlanStatus::NoPath { tried });
+        };
+
+        // 4. Certify (and repair what a source handed over uncertified).
+        let t_cert = Instant::now();
+        if !f.certified && !ctx.path_is_certified(&f.path) {
+            match ctx.repair(&f.path, deadline) {
+                Some(p) => {
+                    f.path = p;
+                    f.repaired = true;
+                }
+                None => {
+                    timings.certify = t_cert.elapsed();
+                    tried.push(format!("{name}+repair"));
+                    return finish(result, timings, PlanStatus::NoPath { tried });
+                }
+            }
+        }
+        timings.certify = t_cert.elapsed();
+
+        // 5. Time, sample, certify the samples.
+        let t_time = Instant::now();
+        let timed = self.time_and_certify(world, &f.path, margin);
+        timings.timing = t_time.elapsed();
+        let Some((trajectory, min_clearance)) = timed else {
+            tried.push("timing".into());
+            return finish(result, timings, PlanStatus::NoPath { tried });
+        };
+        result.trajectory = Some(trajectory);
+        result.path = Some(f.path);
+        result.goal_index = Some(candidates[f.candidate].goal);
+        result.source = Some(if f.repaired {
+            format!("{name}+repair")
+        } else {
+            name.to_string()
+        });
+        result.min_clearance = Some(min_clearance);
+        finish(result, timings, PlanStatus::Solved)
+    }
+
+    /// Collision-free joint-goal candidates of every goal, nearest to the start first, and the
+    /// reason each unusable goal failed.
+    fn candidates(
+        &self,
+        world: &CollisionWorld,
+        start: &[f64],
+        goals: &[Goal],
+        margin: f64,
+    ) -> Result<(Vec<Candidate>, Vec<GoalFailure>), PlanError> {
+        let chain = world.chain();
+        let mut candidates = Vec::new();
+        let mut failures = Vec::new();
+        let collision = |q: &[f64], solutions: usize| {
+            let w = world.clearance(q);
+            GoalFailure::InCollision {
+                solutions,
+                pair: (world.name(w.a).to_string(), world.name(w.b).to_string()),
+                distance: w.distance,
+            }
+        };
+        for (g, goal) in goals.iter().enumerate() {
+            match &goal.target {
+                GoalTarget::Joints(q) => {
+                    if let Err(e) = chain.validate_joints(q) {
+                        failures.push(GoalFailure::Invalid {
+                            message: e.to_string(),
+                        });
+                    } else if world.is_valid(q, margin) {
+                        candidates.push(Candidate {
+                            goal: g,
+                            q: q.clone(),
+                        });
+                    } else {
+                        failures.push(collision(q, 1));
+                    }
+                }
+                GoalTarget::Pose(pose) => match self.ik.solver().solve(pose, Some(start)) {
+                    Ok(solutions) => {
+                        let before = candidates.len();
+                        let mut first_bad = None;
+                        for s in solutions.iter() {
+                            if candidates.len() - before >= self.settings.max_candidates_per_goal {
+                                break;
+                            }
+                            if world.is_valid(s, margin) {
+                                candidates.push(Candidate {
+                                    goal: g,
+                                    q: s.to_vec(),
+                                });
+                            } else if first_bad.is_none() {
+                                first_bad = Some(s.to_vec());
+                            }
+                        }
+                        if candidates.len() == before {
+                            failures.push(collision(
+                                first_bad.as_deref().expect("solutions not empty"),
+                                solutions.len(),
+                            ));
+                        }
+                    }
+                    Err(IkError::Unreachable {
+                        position_error,
+                        rotation_error,
+                        ..
+                    }) => failures.push(GoalFailure::Unreachable {
+                        position_error,
+                        rotation_error,
+                    }),
+                    Err(e) => return Err(PlanError::BadInput(format!("goal {g}: {e}"))),
+                },
+            }
+        }
+        let d = |q: &[f64]| {
+            q.iter()
+                .zip(start)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        };
+        candidates.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
+        Ok((candidates, failures))
+    }
+
+    /// Times the certified `path`, certifies the sampled trajectory's segments, and returns it
+    /// with its certified minimum clearance. Falls back to unblended timing.
+    fn time_and_certify(
+        &self,
+        world: &CollisionWorld,
+        path: &[Vec<f64>],
+        margin: f64,
+    ) -> Option<(TimedTrajectory, f64)> {
+        // The smallest exact distance met while certifying each path segment.
+        let certified: Vec<f64> = path
+            .windows(2)
+            .map(|s| match world.segment_is_safe(&s[0], &s[1], margin) {
+                SegmentCheck::Safe {
+                    min_clearance_seen, ..
+                } => min_clearance_seen,
+                SegmentCheck::Unsafe { .. } => f64::NAN,
+            })
+            .collect();
+        if certified.iter().any(|c| c.is_nan()) {
+            return None;
+        }
+        let blended = self.settings.timing.clone();
+        let unblended = TimingSettings {
+            blend_tolerance: 0.0,
+            ..blended.clone()
+        };
+        for timing in [blended, unblended] {
+            let Ok(traj) = parameterize(path, &self.vmax, &self.amax, &timing) else {
+                continue;
+            };
+            let mut min_clearance = f64::INFINITY;
+            let mut ok = true;
+            let mut segment_hint = 0;
+            for w in traj.points.windows(2) {
+                // A chord whose ends lie on one certified segment of the path is part of that
+                // segment, so it is certified already; only chords across blends need a check.
+                if let Some(i) =
+                    common_segment(path, &w[0].positions, &w[1].positions, &mut segment_hint)
+                {
+                    min_clearance = min_clearance.min(certified[i]);
+                    continue;
+                }
+                match world.segment_is_safe(&w[0].positions, &w[1].positions, margin) {
+                    SegmentCheck::Safe {
+                        min_clearance_seen, ..
+                    } => min_clearance = min_clearance.min(min_clearance_seen),
+                    SegmentCheck::Unsafe { .. } => {
+                        ok = false;
+                        break;
+                    }
+                }
+            }
+            // Exact distances at the path's waypoints complete the picture (a segment far from
+            // everything reports no distance at all).
+            for q in path {
+                min_clearance = min_clearance.min(world.clearance(q).distance);
+            }
+            if ok {
+                return Some((traj, min_clearance));
+            }
+        }
+        None
+    }
+}

@@ -1,0 +1,189 @@
+//! `prophet plan`, `prophet check`, `prophet bench` and `prophet scenes generate` as a user runs
+//! them: files in the pinned formats, the documented exit codes, typed errors.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
+}
+
+fn prophet(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
+        .args(args)
+        .output()
+        .expect("run prophet");
+    (
+        out.status.code().unwrap(),
+        String::from_utf8(out.stdout).unwrap(),
+    )
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("prophet-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A scene like the shipped demo with `goals` replaced, written next to the shipped scenes'
+/// robot (the URDF path is relative to the scene file).
+fn scene_with_goals(dir: &Path, goals: &str) -> PathBuf {
+    let demo: Value = serde_json::from_str(
+        &std::fs::read_to_string(repo("scenes/ur10/ur10_table_medium_demo.json")).unwrap(),
+    )
+    .unwrap();
+    let mut s = demo.clone();
+    s["goals"] = serde_json::from_str(goals).unwrap();
+    s["robot"]["urdf"] = Value::String(repo("scenes/robots/ur10/ur10.urdf").display().to_string());
+    let p = dir.join("scene.json");
+    std::fs::write(&p, serde_json::to_string(&s).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn plan_writes_a_trajectory_that_check_certifies() {
+    let dir = temp_dir("plan");
+    let traj = dir.join("demo.traj.json");
+    let scene = repo("scenes/ur10/ur10_table_medium_demo.json");
+    let (code, _) = prophet(&[
+        "plan",
+        scene.to_str().unwrap(),
+        "-o",
+        traj.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0);
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
+    assert_eq!(t["format"], "prophet.trajectory/1");
+    assert_eq!(t["joint_names"].as_array().unwrap().len(), 6);
+    let report = &t["report"];
+    assert!(
+        report["source"].as_str().unwrap().starts_with("optimizer")
+            || report["source"].as_str().unwrap().starts_with("sampler")
+    );
+    assert!(report["min_clearance"].as_f64().unwrap() >= 0.01);
+    assert!(report["planning_time_us"].as_f64().unwrap() > 0.0);
+    let points = t["points"].as_array().unwrap();
+    let times: Vec<f64> = points
+        .iter()
+        .map(|p| p["time_from_start"].as_f64().unwrap())
+        .collect();
+    assert!(
+        times
+            .windows(2)
+            .all(|w| w[1] > w[0] && w[1] - w[0] <= 0.01 + 1e-12),
+        "100 Hz samples"
+    );
+    let (code, out) = prophet(&["check", scene.to_str().unwrap(), traj.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "safe");
+}
+
+#[test]
+fn check_rejects_a_trajectory_through_an_obstacle() {
+    let dir = temp_dir("check");
+    let scene = scene_with_goals(
+        &dir,
+        r#"[{"joints": [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]}]"#,
+    );
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(&scene).unwrap()).unwrap();
+    // Straight down through the table: the elbow and wrist end below the table top.
+    let start = s["start"].clone();
+    let traj = serde_json::json!({
+        "format": "prophet.trajectory/1",
+        "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+        "points": [{"positions": start}, {"positions": [0.0, 0.6, 0.0, -1.5708, -1.5708, 0.0]}],
+        "goal_index": 0, "report": {}
+    });
+    let tp = dir.join("bad.traj.json");
+    std::fs::write(&tp, traj.to_string()).unwrap();
+    let (code, out) = prophet(&["check", scene.to_str().unwrap(), tp.to_str().unwrap()]);
+    assert_eq!(code, 1, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["error"]["kind"], "collision", "{v}");
+    assert_eq!(v["error"]["segment"], 0);
+}
+
+#[test]
+fn plan_reports_unreachable_and_colliding_goals_with_exit_1() {
+    let dir = temp_dir("goals");
+    let scene = scene_with_goals(
+        &dir,
+        r#"[{"pose": {"position": [3.0, 0.0, 0.3], "orientation": [1, 0, 0, 0]}},
+            {"joints": [0.0, 0.6, 0.0, -1.5708, -1.5708, 0.0]}]"#,
+    );
+    let (code, out) = prophet(&["plan", scene.to_str().unwrap()]);
+    assert_eq!(code, 1, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["error"]["kind"], "invalid_goal");
+    let goals = v["error"]["goals"].as_array().unwrap();
+    assert_eq!(goals[0]["reason"], "unreachable");
+    assert_eq!(goals[1]["reason"], "in_collision");
+}
+
+#[test]
+fn plan_and_check_reject_bad_files_with_exit_2() {
+    let dir = temp_dir("bad");
+    let broken = dir.join("broken.json");
+    std::fs::write(&broken, "{\"format\": \"prophet.scene/1\",\n \"name\": }").unwrap();
+    let (code, out) = prophet(&["plan", broken.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("broken.json"),
+        "{v}"
+    );
+    let scene = repo("scenes/ur10/ur10_table_medium_demo.json");
+    let (code, _) = prophet(&["plan", scene.to_str().unwrap(), "--goal", "7"]);
+    assert_eq!(code, 2);
+    let (code, out) = prophet(&["check", scene.to_str().unwrap(), broken.to_str().unwrap()]);
+    assert_eq!(code, 2, "{out}");
+}
+
+#[test]
+fn scenes_generate_writes_loadable_scenes_that_bench_plans() {
+    let dir = temp_dir("generate");
+    let (code, out) = prophet(&[
+        "scenes",
+        "generate",
+        "--family",
+        "table_low",
+        "--count",
+        "2",
+        "--seed",
+        "3",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["scenes"].as_array().unwrap().len(), 2);
+    let json = dir.join("bench.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
+        .args([
+            "bench",
+            dir.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let b: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(b["families"]["table_low"]["plans"], 2);
+    let (code, out) = prophet(&[
+        "scenes",
+        "generate",
+        "--family",
+        "volcano",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(out.contains("unknown_family"));
+}

@@ -1,0 +1,143 @@
+//! The pipeline end to end on UR10 scenes built here: certified output, limits, typed failures.
+
+use prophet_planner::{PlanStatus, Planner, PlannerSettings};
+use prophet_safety::scene::Scene;
+use prophet_safety::CollisionWorld;
+
+fn scene(obstacles: &str, goals: &str, start: &str) -> Scene {
+    let text = format!(
+        r#"{{"format": "prophet.scene/1", "name": "t",
+            "robot": {{"urdf": "robots/ur10/ur10.urdf", "base": "base_link", "tip": "tool0"}},
+            "start": {start}, "obstacles": [{obstacles}], "goals": [{goals}],
+            "settings": {{"clearance": 0.01}}}}"#
+    );
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/test.json");
+    Scene::from_str(&text, &path).unwrap()
+}
+
+const START: &str = "[0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]";
+const TABLE: &str = r#"{"name": "table", "pose": {"position": [0.0, 0.0, -0.08], "orientation": [0, 0, 0, 1]}, "box": {"size": [2.0, 2.0, 0.1]}}"#;
+
+fn check_solved(s: &Scene) -> prophet_planner::PlanResult {
+    let world = CollisionWorld::from_scene(s).unwrap();
+    let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Solved, "{:?}", r.status);
+    let traj = r.trajectory.as_ref().unwrap();
+    assert_eq!(traj.points[0].positions, s.start);
+    let (vmax, amax) = planner.limits();
+    for w in traj.points.windows(2) {
+        // Independent dense check of every executed segment, at 1e-3 rad.
+        let n = 20;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let q: Vec<f64> = w[0]
+                .positions
+                .iter()
+                .zip(&w[1].positions)
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
+            assert!(world.clearance(&q).distance >= s.clearance - 1e-9);
+        }
+    }
+    for p in &traj.points {
+        world.chain().validate_joints(&p.positions).unwrap();
+        for j in 0..6 {
+            assert!(p.velocities[j].abs() <= vmax[j] * (1.0 + 1e-9));
+            assert!(p.accelerations[j].abs() <= amax[j] * (1.0 + 1e-9));
+        }
+    }
+    r
+}
+
+#[test]
+fn a_joint_goal_in_free_space_is_solved_by_the_straight_line() {
+    let s = scene(
+        TABLE,
+        r#"{"joints": [0.8, -1.2, 1.4, -1.7, -1.57, 0.3]}"#,
+        START,
+    );
+    let r = check_solved(&s);
+    assert_eq!(r.source.as_deref(), Some("optimizer"));
+    let end = &r
+        .trajectory
+        .unwrap()
+        .points
+        .last()
+        .unwrap()
+        .positions
+        .clone();
+    assert!(end
+        .iter()
+        .zip([0.8, -1.2, 1.4, -1.7, -1.57, 0.3])
+        .all(|(a, b)| (a - b).abs() < 1e-9));
+}
+
+#[test]
+fn a_pose_goal_behind_a_post_is_reached_around_it() {
+    let goal = r#"{"pose": {"position": [0.0, 0.75, 0.3], "orientation": [1, 0, 0, 0]}}"#;
+    let post = r#"{"name": "post", "pose": {"position": [0.55, 0.45, 0.4], "orientation": [0, 0, 0, 1]}, "cylinder": {"radius": 0.08, "length": 0.8}}"#;
+    let s = scene(&format!("{TABLE}, {post}"), goal, START);
+    let r = check_solved(&s);
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let end = r
+        .trajectory
+        .unwrap()
+        .points
+        .last()
+        .unwrap()
+        .positions
+        .clone();
+    let tcp = world.chain().tcp_pose(&end);
+    assert!((tcp.translation.vector - nalgebra::Vector3::new(0.0, 0.75, 0.3)).norm() < 1e-6);
+}
+
+#[test]
+fn a_start_in_collision_is_invalid_start() {
+    let wall = r#"{"name": "wall", "pose": {"position": [0.6, 0.2, 0.5], "orientation": [0, 0, 0, 1]}, "box": {"size": [0.6, 0.6, 0.6]}}"#;
+    let s = scene(
+        &format!("{TABLE}, {wall}"),
+        r#"{"joints": [0.8, -1.2, 1.4, -1.7, -1.57, 0.3]}"#,
+        "[0.0, -0.3, 0.0, 0.0, 0.0, 0.0]",
+    );
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert!(
+        matches!(r.status, PlanStatus::InvalidStart { .. }),
+        "{:?}",
+        r.status
+    );
+    assert!(r.trajectory.is_none());
+}
+
+#[test]
+fn unreachable_and_colliding_goals_are_invalid_goal_with_a_reason_each() {
+    let block = r#"{"name": "block", "pose": {"position": [0.7, 0.2, 0.3], "orientation": [0, 0, 0, 1]}, "box": {"size": [0.3, 0.3, 0.3]}}"#;
+    let goals = r#"{"pose": {"position": [3.0, 0.0, 0.3], "orientation": [1, 0, 0, 0]}},
+                   {"pose": {"position": [0.7, 0.2, 0.3], "orientation": [1, 0, 0, 0]}}"#;
+    let s = scene(&format!("{TABLE}, {block}"), goals, START);
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    match r.status {
+        PlanStatus::InvalidGoal { failures } => {
+            assert_eq!(failures.len(), 2);
+            assert!(matches!(
+                failures[0],
+                prophet_planner::pipeline::GoalFailure::Unreachable { .. }
+            ));
+            assert!(matches!(
+                failures[1],
+                prophet_planner::pipeline::GoalFailure::InCollision { .. }
+            ));
+        }
+        other => panic!("{other:?}"),
+    }
+}
