@@ -49,23 +49,17 @@ fn run(seed: u64, scenes: usize, per_scene: usize) -> Tally {
         let world = random_world(
             &format!("seg_{seed}_{sc}"),
             seed * 1000 + sc as u64,
-            30,
-            0.25,
+            40,
+            0.3,
         );
         let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + sc as u64);
         for _ in 0..per_scene {
-            let margin = [0.0, 0.01, 0.03][rng.random_range(0..3)];
-            // Starts valid at the margin, so that the segments test the motion, not the start.
-            let qa = loop {
-                let q = random_q(&mut rng, &world);
-                if world.is_valid(&q, margin) {
-                    break q;
-                }
-            };
-            let len = rng.random_range(0.02..0.06);
+            let qa = random_q(&mut rng, &world);
+            let len = rng.random_range(0.05..0.25);
             let dir: Vec<f64> = (0..qa.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
             let m = dir.iter().fold(0.0f64, |a, b| a.max(b.abs()));
             let qb: Vec<f64> = qa.iter().zip(&dir).map(|(a, d)| a + d / m * len).collect();
+            let margin = [0.0, 0.01, 0.03][rng.random_range(0..3)];
             let dense = dense_first_unsafe(&world, &qa, &qb, margin);
             let cert = world.segment_is_safe(&qa, &qb, margin);
             tally.segments += 1;
@@ -96,7 +90,7 @@ fn run(seed: u64, scenes: usize, per_scene: usize) -> Tally {
 
 #[test]
 fn certified_segments_never_miss_a_densely_sampled_violation() {
-    // 10,000 segments (0.02-0.06 rad largest joint motion) over 20 seeded scenes of 30 random
+    // 10,000 segments (0.05-0.25 rad largest joint motion) over 20 seeded scenes of 40 random
     // primitives, on two threads.
     let tallies: Vec<Tally> = std::thread::scope(|s| {
         let h: Vec<_> = (0..2u64)
@@ -127,7 +121,7 @@ fn certified_segments_never_miss_a_densely_sampled_violation() {
     );
     assert!(t.segments >= 10_000);
     assert!(
-        t.dense_unsafe > 300,
+        t.dense_unsafe > 500,
         "the scenes must be cluttered enough to test anything"
     );
     assert_eq!(t.misses, 0, "{t:?}");
