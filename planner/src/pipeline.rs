@@ -155,6 +155,11 @@ pub enum PlanError {
 pub struct Candidate {
     pub goal: usize,
     pub q: Vec<f64>,
+    /// For pose goals: configurations backed off along the TCP's z axis (the approach axis of a
+    /// gripper), farthest first, each straight segment to the next and the last one to `q`
+    /// certified. Empty for joint goals, or when the first back-off step is blocked. Narrow
+    /// openings (shelves, bins, windows) are entered along this chain.
+    pub approach: Vec<Vec<f64>>,
 }
 
 /// A found path: waypoints from the start to `candidates[candidate]`.
@@ -261,6 +266,21 @@ impl PathSource for OptimizerSource {
         let (lo, hi) = ctx.world.limits();
         for (i, c) in candidates.iter().enumerate().take(3) {
             let mut seeds = vec![vec![start.to_vec(), c.q.clone()]];
+            if !c.approach.is_empty() {
+                // Into the opening along the approach chain: only the free-space part moves.
+                let mut via = vec![start.to_vec()];
+                via.extend(c.approach.iter().cloned());
+                via.push(c.q.clone());
+                if ctx.path_is_certified(&via) {
+                    return Some(FoundPath {
+                        path: via,
+                        candidate: i,
+                        repaired: false,
+                        certified: true,
+                    });
+                }
+                seeds.insert(0, via);
+            }
             let mid: Vec<f64> = start.iter().zip(&c.q).map(|(a, b)| 0.5 * (a + b)).collect();
             for (joint, offset) in [(1usize, -0.6), (1, 0.6), (0, 0.8), (0, -0.8)] {
                 if joint < mid.len() {
@@ -329,11 +349,12 @@ impl PathSource for SamplerSource {
             margin: ctx.margin,
         };
         let goals: Vec<Vec<f64>> = candidates.iter().map(|c| c.q.clone()).collect();
+        let branches: Vec<Vec<Vec<f64>>> = candidates.iter().map(|c| c.approach.clone()).collect();
         let settings = RrtSettings {
             seed: ctx.settings.seed,
             ..ctx.settings.rrt.clone()
         };
-        match rrt_connect(&space, start, &goals, &settings, deadline) {
+        match rrt_connect(&space, start, &goals, &branches, &settings, deadline) {
             RrtOutcome::Found { mut path, goal, .. } => {
                 shortcut(
                     &space,
@@ -608,6 +629,7 @@ impl Planner {
                         candidates.push(Candidate {
                             goal: g,
                             q: q.clone(),
+                            approach: Vec::new(),
                         });
                     } else {
                         failures.push(collision(q, 1));
@@ -625,6 +647,7 @@ impl Planner {
                                 candidates.push(Candidate {
                                     goal: g,
                                     q: s.to_vec(),
+                                    approach: Vec::new(),
                                 });
                             } else if first_bad.is_none() {
                                 first_bad = Some(s.to_vec());
@@ -656,7 +679,56 @@ impl Planner {
                 .sum::<f64>()
         };
         candidates.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
+        // Approach chains for the nearest candidates of pose goals.
+        let mut with_chain = 0;
+        for c in candidates.iter_mut() {
+            if with_chain >= self.settings.approach_candidates {
+                break;
+            }
+            if let GoalTarget::Pose(pose) = &goals[c.goal].target {
+                c.approach = self.approach_chain(world, pose, &c.q, margin);
+                with_chain += 1;
+            }
+        }
         Ok((candidates, failures))
+    }
+
+    /// Configurations reaching `pose` backed off by `approach_step`, `2 approach_step`, ... up
+    /// to `approach_distance` along the TCP z axis, each the IK solution nearest the previous
+    /// one, as long as every segment is certified. Farthest first.
+    fn approach_chain(
+        &self,
+        world: &CollisionWorld,
+        pose: &nalgebra::Isometry3<f64>,
+        goal: &[f64],
+        margin: f64,
+    ) -> Vec<Vec<f64>> {
+        let step = self.settings.approach_step;
+        let n = (self.settings.approach_distance / step).round() as usize;
+        let axis = pose.rotation * nalgebra::Vector3::z();
+        let mut chain: Vec<Vec<f64>> = Vec::new();
+        let mut prev = goal.to_vec();
+        for k in 1..=n {
+            let mut back = *pose;
+            back.translation.vector -= axis * (step * k as f64);
+            let Ok(solutions) = self.ik.solver().solve(&back, Some(&prev)) else {
+                break;
+            };
+            let q = solutions.get(0).to_vec();
+            // The nearest solution must be a small continuation, not a jump to another branch.
+            let jump = q
+                .iter()
+                .zip(&prev)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if jump > 0.5 || !world.segment_is_safe(&q, &prev, margin).is_safe() {
+                break;
+            }
+            chain.push(q.clone());
+            prev = q;
+        }
+        chain.reverse();
+        chain
     }
 
     /// Times the certified `path`, certifies the sampled trajectory's segments, and returns it

@@ -163,10 +163,14 @@ fn connect<S: Space + ?Sized>(space: &S, tree: &mut Tree, target: &[f64], range:
 }
 
 /// RRT-Connect from `start` to any of `goals` (all assumed valid), within `deadline`.
+/// `branches[g]` (may be empty) is a certified chain leading into goal `g`, farthest first
+/// (an approach path): it seeds the goal tree, so that the start tree needs to reach only its
+/// first node.
 pub fn rrt_connect<S: Space + ?Sized>(
     space: &S,
     start: &[f64],
     goals: &[Vec<f64>],
+    branches: &[Vec<Vec<f64>>],
     settings: &RrtSettings,
     deadline: Instant,
 ) -> RrtOutcome {
@@ -175,7 +179,10 @@ pub fn rrt_connect<S: Space + ?Sized>(
     a.add(start.to_vec(), usize::MAX, 0);
     let mut b = Tree::new();
     for (g, q) in goals.iter().enumerate() {
-        b.add(q.clone(), usize::MAX, g);
+        let mut parent = b.add(q.clone(), usize::MAX, g);
+        for node in branches.get(g).into_iter().flatten().rev() {
+            parent = b.add(node.clone(), parent, g);
+        }
     }
     let (lo, hi) = space.bounds();
     let mut a_is_start = true;
@@ -301,7 +308,7 @@ mod tests {
                 ..Default::default()
             };
             let goals = vec![vec![0.9, 0.1], vec![0.9, 0.9]];
-            match rrt_connect(&w, &[0.1, 0.1], &goals, &settings, deadline) {
+            match rrt_connect(&w, &[0.1, 0.1], &goals, &[], &settings, deadline) {
                 RrtOutcome::Found { mut path, goal, .. } => {
                     assert_eq!(path[0], vec![0.1, 0.1]);
                     assert_eq!(path.last().unwrap(), &goals[goal]);
@@ -313,6 +320,41 @@ mod tests {
                 }
                 other => panic!("seed {seed}: {other:?}"),
             }
+        }
+    }
+
+    #[test]
+    fn a_goal_branch_through_the_gap_is_joined_by_the_start_tree() {
+        let w = Wall {
+            lo: vec![0.0, 0.0],
+            hi: vec![1.0, 1.0],
+        };
+        // The chain leads from in front of the gap, through it, to the goal.
+        let branch = vec![vec![0.3, 0.5], vec![0.45, 0.5], vec![0.6, 0.5]];
+        let goals = vec![vec![0.9, 0.5]];
+        let settings = RrtSettings {
+            range: 0.1,
+            max_iterations: 200,
+            ..Default::default()
+        };
+        let deadline = Instant::now() + std::time::Duration::from_secs(10);
+        match rrt_connect(
+            &w,
+            &[0.1, 0.1],
+            &goals,
+            &[branch.clone()],
+            &settings,
+            deadline,
+        ) {
+            RrtOutcome::Found { path, goal, .. } => {
+                assert_eq!(goal, 0);
+                assert_eq!(path.last().unwrap(), &goals[0]);
+                // The path ends with the branch, in order.
+                let n = path.len();
+                assert_eq!(&path[n - 4..n - 1], &branch[..]);
+                assert!(path.windows(2).all(|s| w.segment_is_valid(&s[0], &s[1])));
+            }
+            other => panic!("{other:?}"),
         }
     }
 
@@ -339,12 +381,12 @@ mod tests {
         };
         let far = Instant::now() + std::time::Duration::from_secs(10);
         assert_eq!(
-            rrt_connect(&Closed, &[0.1], &[vec![0.9]], &settings, far),
+            rrt_connect(&Closed, &[0.1], &[vec![0.9]], &[], &settings, far),
             RrtOutcome::MaxIterations { iterations: 500 }
         );
         let past = Instant::now();
         assert!(matches!(
-            rrt_connect(&Closed, &[0.1], &[vec![0.9]], &settings, past),
+            rrt_connect(&Closed, &[0.1], &[vec![0.9]], &[], &settings, past),
             RrtOutcome::Timeout { .. }
         ));
     }

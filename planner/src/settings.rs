@@ -20,6 +20,12 @@ pub struct PlannerSettings {
     pub numeric_ik: NumericIkSettings,
     /// Joint-goal candidates tried per pose goal, nearest to the start first (default 8).
     pub max_candidates_per_goal: usize,
+    /// Back-off of the approach chain of a pose goal along the TCP z axis: total distance and
+    /// step (metres; defaults 0.15 and 0.03), computed for the `approach_candidates` nearest
+    /// candidates (default 4).
+    pub approach_distance: f64,
+    pub approach_step: f64,
+    pub approach_candidates: usize,
     /// The optimiser path source (Clarabel SQP of the safety crate); `repair.max_time` bounds
     /// one SQP run (default 0.15 s).
     pub repair: RepairSettings,
@@ -52,6 +58,9 @@ impl Default for PlannerSettings {
                 ..Default::default()
             },
             max_candidates_per_goal: 8,
+            approach_distance: 0.15,
+            approach_step: 0.03,
+            approach_candidates: 4,
             repair: RepairSettings {
                 max_time: Duration::from_millis(150),
                 ..Default::default()
@@ -75,6 +84,12 @@ impl PlannerSettings {
         }
         self.ik_tolerances.validate().map_err(|e| e.to_string())?;
         self.numeric_ik.validate().map_err(|e| e.to_string())?;
+        if !(self.approach_distance.is_finite() && self.approach_distance >= 0.0) {
+            return Err("approach_distance must be non-negative".into());
+        }
+        if !(self.approach_step.is_finite() && self.approach_step > 0.0) {
+            return Err("approach_step must be positive".into());
+        }
         if self.max_candidates_per_goal == 0 {
             return Err("max_candidates_per_goal must be at least 1".into());
         }
