@@ -92,6 +92,10 @@ fn run_check_files(c: &Value) {
     let scene_file = dir().join(s(c, "scene"));
     let traj_file = dir().join(s(c, "trajectory"));
     let result = check_files(&scene_file, &traj_file);
+    match &result {
+        Ok(r) => println!("{name}: exit {} {}", r.exit_code(), r.to_json()),
+        Err(e) => println!("{name}: exit {} {}", e.exit_code(), e.to_json()),
+    }
     match s(c, "expect") {
         "bad_input" => {
             let e = result.expect_err(name);
@@ -145,6 +149,7 @@ fn run_check_files(c: &Value) {
             assert_eq!(r.exit_code(), 0, "{name}");
             let path = path_of(s(c, "trajectory"));
             let m = sampled_min(&world, &path);
+            println!("{name}: sampled minimum clearance {m:.6} (margin {margin})");
             assert!(
                 m >= margin,
                 "{name}: certified safe, but a sample is at {m} < {margin}"
@@ -197,6 +202,8 @@ fn run_check_files(c: &Value) {
                     .copied()
                     .find(|&(_, d)| d < margin)
                     .unwrap_or_else(|| panic!("{name}: no sample closer than {margin}"));
+                let worst = samples.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+                println!("{name}: first sample below margin at t {t:.4} ({d:.6}), t_start {t_start:.4}, sampled minimum {worst:.6}");
                 // The certified check flags the interval no later than sampling finds it.
                 assert!(
                     *t_start <= t + 1e-12,
