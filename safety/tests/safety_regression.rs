@@ -401,6 +401,19 @@ fn run_mesh_facts(c: &Value) {
         let mut features = Vec::new();
         world.link_features(&scene.start, &mut features);
         let fl = features.iter().find(|x| x.body == Body::Link(i)).unwrap();
+        println!("{name}: {link} is {:.6} m from the channel", fl.distance);
+        // The concavity matters: the U's convex hull (its outer box) would contain the link.
+        let mut hull_world = world.clone();
+        hull_world.remove_obstacle(&o.name).unwrap();
+        let hull_pose = o.pose * Isometry3::translation(-0.1, 0.0, 0.15);
+        let hull = prophet_safety::shape::ShapeSpec::Box {
+            size: [0.5, 0.5, 0.3],
+        };
+        hull_world.add_obstacle("hull", hull_pose, &hull).unwrap();
+        assert!(
+            hull_world.clearance(&scene.start).distance < 0.0,
+            "{name}: hull"
+        );
         assert!(
             fl.distance < 0.05 && fl.distance > scene.clearance,
             "{name}: {}",
