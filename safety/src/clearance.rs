@@ -121,12 +121,12 @@ impl Scratch {
             self.jac_b = Matrix6xX::zeros(dof);
             self.q = vec![0.0; dof];
         }
-        if self.poses.len() != bodies {
+        if self.poses.len() != bodies || self.speed_a.len() != bodies * (dof + 1) {
             self.poses = vec![Pose::IDENTITY; bodies];
             self.aabbs = vec![Aabb::new_invalid(); bodies];
-            self.speed_a = vec![0.0; bodies];
-            self.speed_b = vec![0.0; bodies];
-            self.speed_static = vec![0.0; bodies];
+            self.speed_a = vec![0.0; bodies * (dof + 1)];
+            self.speed_b = vec![0.0; bodies * (dof + 1)];
+            self.speed_static = vec![0.0; bodies * (dof + 1)];
         }
     }
 }

@@ -13,9 +13,23 @@
 //! `D(tau) = min(A tau + B tau^2 / 2, A_s tau)`, with `A = sum_k |dq_k| (rho_k(t) + r)`,
 //! `B = sum_k |dq_k| C_k` and the static `A_s = sum_k |dq_k| (L_k + r)`.
 //!
+//! # Self pairs: motion relative to the upstream body
+//! The distance between two robot bodies with frames `f_i <= f_j` is the same measured in body
+//! i's moving frame (a rigid motion preserves distances). In that frame body i is fixed and body
+//! j moves only through the joints `k` in `[f_i, f_j)` (the upstream joints `k < f_i` move both
+//! rigidly): a point of j moves relative to i with speed at most
+//! `sum_{k in [f_i, f_j)} |dq_k| dist(p, axis_k)`, the distances to the joint axes being the same
+//! in any frame. `rho_k` still changes only through joints `m > k` (all in `[f_i, f_j)` when
+//! `k >= f_i`), so the bound of the previous section holds with every sum restricted to
+//! `k >= f_i`: `D_ij(tau) = min(A' tau + B' tau^2 / 2, A'_s tau)` with `A'`, `B'`, `A'_s` the
+//! sums for body j over `k >= f_i` only, and body i contributing nothing. (Bodies on the same
+//! frame never move relative to each other: `D_ij = 0`.) This is much smaller than
+//! `D_i + D_j` of the world-frame bounds, which counts the common upstream motion twice.
+//!
 //! # Advancement
 //! At `t`, every checked pair with distance `d` (exact, from the narrow phase) allows the step
-//! `tau` with `D_a(tau) + D_b(tau) = d - margin` (`D_b = 0` for obstacles); the step taken is the
+//! `tau` with `D(tau) = d - margin` (`D` the world-frame bound of the body for an obstacle, the
+//! relative bound `D_ij` for a self pair); the step taken is the
 //! smallest over the pairs. Pairs whose AABB gap already exceeds the reach of the current step
 //! need no exact distance. The segment is [`SegmentCheck::Safe`] when `t` reaches 1, and
 //! [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance` (default 1e-6 m) of the
@@ -151,13 +165,22 @@ impl CollisionWorld {
         self.with_scratch(|s| self.advance(s, qa, qb, margin, settings))
     }
 
-    /// Per body at the placed configuration: `A`, `B`, `A_s` of the module doc into the scratch.
+    /// Per body at the placed configuration: the suffix sums over joints `k >= lo` of the
+    /// terms of `A`, `B`, `A_s` (module doc) into the scratch, `lo` in `0..=dof`: entry `lo` is
+    /// the bound of the body's motion relative to frame `lo` (entry 0: the world).
     fn body_speeds(&self, s: &mut Scratch, qa: &[f64], qb: &[f64]) {
         let joints = self.chain.joints();
+        let stride = self.dof() + 1;
         for (bi, body) in self.bodies.iter().enumerate() {
             let c = s.joints[body.frame] * body.sphere_center;
             let r = body.sphere_radius;
+            let base = bi * stride;
             let (mut a, mut b, mut a_s) = (0.0, 0.0, 0.0);
+            for lo in body.frame..stride {
+                s.speed_a[base + lo] = 0.0;
+                s.speed_b[base + lo] = 0.0;
+                s.speed_static[base + lo] = 0.0;
+            }
             // Suffix sum of |dq_m| * L_m over m > k (C_k), built from the last joint down.
             let mut c_k = 0.0;
             for k in (0..body.frame).rev() {
@@ -178,11 +201,18 @@ impl CollisionWorld {
                         c_k += dqk;
                     }
                 }
+                s.speed_a[base + k] = a;
+                s.speed_b[base + k] = b;
+                s.speed_static[base + k] = a_s;
             }
-            s.speed_a[bi] = a;
-            s.speed_b[bi] = b;
-            s.speed_static[bi] = a_s;
         }
+    }
+
+    /// `(A, B, A_s)` of body `bi` relative to chain frame `lo` (`lo = 0`: the world).
+    #[inline]
+    fn speed(&self, s: &Scratch, bi: usize, lo: usize) -> (f64, f64, f64) {
+        let k = bi * (self.dof() + 1) + lo;
+        (s.speed_a[k], s.speed_b[k], s.speed_static[k])
     }
 
     fn advance(
@@ -212,7 +242,7 @@ impl CollisionWorld {
 
             // Arm-scene pairs.
             for bi in 0..self.bodies.len() {
-                let (a, b, a_s) = (s.speed_a[bi], s.speed_b[bi], s.speed_static[bi]);
+                let (a, b, a_s) = self.speed(s, bi, 0);
                 let pose = s.poses[bi];
                 let tau_cell = std::cell::Cell::new(tau);
                 let bound = || reach_in(a, b, a_s, tau_cell.get()) + margin + tol;
@@ -245,9 +275,10 @@ impl CollisionWorld {
             if unsafe_hit.is_none() {
                 for &(i, j) in &self.self_pairs {
                     let (i, j) = (i as usize, j as usize);
-                    let a = s.speed_a[i] + s.speed_a[j];
-                    let b = s.speed_b[i] + s.speed_b[j];
-                    let a_s = s.speed_static[i] + s.speed_static[j];
+                    // Motion of the downstream body relative to the upstream body's frame.
+                    let (fi, fj) = (self.bodies[i].frame, self.bodies[j].frame);
+                    let (down, lo) = if fi <= fj { (j, fi) } else { (i, fj) };
+                    let (a, b, a_s) = self.speed(s, down, lo);
                     let cutoff = reach_in(a, b, a_s, tau) + margin + tol;
                     if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), cutoff) {
                         continue;
