@@ -144,6 +144,16 @@ pub(crate) struct Hit {
     pub n: Vector,
 }
 
+/// A checked pair closer than the margin: robot body `body` against `other` (an obstacle, or
+/// the owner of robot body `other_body`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Violation {
+    pub body: usize,
+    pub other: Body,
+    pub other_body: Option<usize>,
+    pub hit: Hit,
+}
+
 /// Whether a pair whose AABB gap is `gap` cannot have a distance below `bound`: the gap bounds
 /// the distance from below only when positive (overlapping AABBs may hide any penetration).
 #[inline]
@@ -372,22 +382,50 @@ impl CollisionWorld {
     }
 
     pub(crate) fn valid_placed(&self, s: &Scratch, margin: f64) -> bool {
+        self.first_violation(s, margin).is_none()
+    }
+
+    /// The first checked pair closer than `margin` at the placed configuration (`None`: the
+    /// configuration is valid at `margin`).
+    pub(crate) fn first_violation(&self, s: &Scratch, margin: f64) -> Option<Violation> {
         for b in 0..self.bodies.len() {
             let pose = s.poses[b];
-            let ok = self.for_obstacles_near(
+            let mut found = None;
+            self.for_obstacles_near(
                 b,
                 &s.aabbs[b],
                 || margin,
-                |o| !matches!(self.body_obstacle(b, &pose, o, margin), Some(h) if h.dist < margin),
+                |o| match self.body_obstacle(b, &pose, o, margin) {
+                    Some(h) if h.dist < margin => {
+                        found = Some(Violation {
+                            body: b,
+                            other: Body::Obstacle(o),
+                            other_body: None,
+                            hit: h,
+                        });
+                        false
+                    }
+                    _ => true,
+                },
             );
-            if !ok {
-                return false;
+            if found.is_some() {
+                return found;
             }
         }
-        self.self_pairs.iter().all(|&(i, j)| {
+        self.self_pairs.iter().find_map(|&(i, j)| {
             let (i, j) = (i as usize, j as usize);
-            prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), margin)
-                || !matches!(self.body_body(i, j, s, margin), Some(h) if h.dist < margin)
+            if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), margin) {
+                return None;
+            }
+            match self.body_body(i, j, s, margin) {
+                Some(h) if h.dist < margin => Some(Violation {
+                    body: i,
+                    other: self.bodies[j].owner,
+                    other_body: Some(j),
+                    hit: h,
+                }),
+                _ => None,
+            }
         })
     }
 

@@ -330,7 +330,11 @@ impl CollisionWorld {
         }
     }
 
-    /// First sampled `t > t0` where the configuration is valid again (1 if none).
+    /// First sampled `t > t0` (samples `t0 + n * interval_resolution`, and 1) where the
+    /// configuration is valid again (1 if none). Samples that the motion bound proves invalid
+    /// are skipped without a query: a pair at unsigned distance `d < margin` at `t` stays
+    /// closer than `margin` while its reach `D(tau) < margin - d` (distances change by at most
+    /// how far the points move), so the result is the same as testing every sample.
     fn unsafe_end(
         &self,
         s: &mut Scratch,
@@ -341,16 +345,43 @@ impl CollisionWorld {
         settings: &SegmentSettings,
     ) -> f64 {
         let mut t = t0;
+        let mut invalid_before = t0;
         while t < 1.0 {
             t = (t + settings.interval_resolution).min(1.0);
+            if t < invalid_before {
+                continue;
+            }
             for k in 0..qa.len() {
                 s.q[k] = qa[k] + t * (qb[k] - qa[k]);
             }
             let q = std::mem::take(&mut s.q);
             self.place_bodies(&q, s);
             s.q = q;
-            if self.valid_placed(s, margin) {
+            let Some(v) = self.first_violation(s, margin) else {
                 return t;
+            };
+            // A body inside a non-convex mesh has a negative distance that is not the gap to
+            // the surface: no skip.
+            let inside_mesh = matches!(v.other, Body::Obstacle(o) if !self.obstacles[o].convex)
+                && v.hit.dist < 0.0;
+            if inside_mesh || v.hit.dist.is_nan() {
+                continue;
+            }
+            self.body_speeds(s, qa, qb);
+            let (a, b, a_s) = match v.other_body {
+                None => self.speed(s, v.body, 0),
+                Some(j) => {
+                    let (fi, fj) = (self.bodies[v.body].frame, self.bodies[j].frame);
+                    if fi <= fj {
+                        self.speed(s, j, fi)
+                    } else {
+                        self.speed(s, v.body, fj)
+                    }
+                }
+            };
+            let gap = margin - v.hit.dist.max(0.0);
+            if gap > 0.0 {
+                invalid_before = t + step_for(a, b, a_s, gap);
             }
         }
         1.0
