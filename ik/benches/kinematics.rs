@@ -61,7 +61,7 @@ fn kinematics(c: &mut Criterion) {
         })
     });
     c.bench_function(
-        "ur10 analytic ik, all solutions within limits (2pi branches, sorted)",
+        "ur10 analytic ik, all solutions (up to 8, nearest 2pi branches, limits, sorted)",
         |b| {
             b.iter(|| {
                 i = (i + 1) % targets.len();

@@ -14,7 +14,7 @@ pub use error::{JointsError, ModelError, PoseError};
 pub use ik_solver::{IkError, IkSolver, IkTolerances, Solutions};
 pub use numeric_ik::{NumericIk, NumericIkSettings};
 pub use robot::{Geometry, JointKind, JointLimits, JointModel, LinkModel, RobotModel, Shape};
-pub use ur_ik::UrIk;
+pub use ur_ik::{Branches, UrIk};
 
 /// The common path: load a chain, run FK and IK.
 pub mod prelude {

@@ -14,7 +14,9 @@
 //! - q2 + q3 + q4 from the remaining rotation about h2 (subproblem 1);
 //! - q3 (2 roots) from the planar distance shoulder-to-wrist, q2 from its direction.
 //!
-//! Every root is expanded by the 2 pi branches that stay within the joint limits.
+//! Each root is then placed on the 2 pi branches of the joints that stay within the limits:
+//! the branch nearest the seed ([`Branches::NearestToSeed`], at most 8 solutions) or every one
+//! ([`Branches::All`]).
 
 use std::f64::consts::TAU;
 
@@ -30,11 +32,22 @@ use crate::subproblems::{rot, sp1, sp4, wrap, Sp4};
 /// (radians for directions, metres for the axis 5/6 intersection).
 pub const STRUCTURE_TOLERANCE: f64 = 1e-6;
 
+/// Which 2 pi branches of the ±2 pi joints [`UrIk`] returns for each closed-form root.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Branches {
+    /// Per root, every joint on the branch nearest the seed within its limits: at most 8
+    /// solutions (the default, as IKFast-style solvers do for planners).
+    NearestToSeed,
+    /// Per root, every combination of branches within the limits (up to 8 x 2^6 solutions).
+    All,
+}
+
 /// Closed-form solver for UR-structured chains. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct UrIk {
     chain: Chain,
     tolerances: IkTolerances,
+    branches: Branches,
     h: [Vector3<f64>; 6],
     p1: Vector3<f64>,
     p12: Vector3<f64>,
@@ -132,11 +145,18 @@ impl UrIk {
             x_perp,
             model_residual: 0.0,
             polish: false,
+            branches: Branches::NearestToSeed,
             chain,
         };
         solver.model_residual = solver.self_check();
         solver.polish = solver.model_residual > 1e-3 * tolerances.position.min(tolerances.rotation);
         Ok(solver)
+    }
+
+    /// Chooses which 2 pi branches are returned (default [`Branches::NearestToSeed`]).
+    pub fn with_branches(mut self, branches: Branches) -> Self {
+        self.branches = branches;
+        self
     }
 
     /// The largest closed-form residual found over seeded random configurations when the solver
@@ -323,14 +343,31 @@ impl IkSolver for UrIk {
                     }
                 }
             }
-            let total: usize = counts.iter().product();
+            if counts.contains(&0) {
+                continue;
+            }
             let mut q = [0.0; 6];
-            for mut n in 0..total {
-                for i in 0..6 {
-                    q[i] = branches[i][n % counts[i]];
-                    n /= counts[i];
+            match self.branches {
+                Branches::NearestToSeed => {
+                    for i in 0..6 {
+                        q[i] = branches[i][..counts[i]]
+                            .iter()
+                            .copied()
+                            .min_by(|a, b| (a - seed[i]).abs().total_cmp(&(b - seed[i]).abs()))
+                            .expect("at least one branch");
+                    }
+                    out.push(&q);
                 }
-                out.push(&q);
+                Branches::All => {
+                    let total: usize = counts.iter().product();
+                    for mut n in 0..total {
+                        for i in 0..6 {
+                            q[i] = branches[i][n % counts[i]];
+                            n /= counts[i];
+                        }
+                        out.push(&q);
+                    }
+                }
             }
         }
         if out.is_empty() {

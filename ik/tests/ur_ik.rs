@@ -107,3 +107,30 @@ fn an_unreachable_pose_is_a_typed_error() {
         other => panic!("expected Unreachable, got {other:?}"),
     }
 }
+
+#[test]
+fn every_branch_mode_returns_a_superset_of_the_nearest_branches() {
+    use prophet_ik::Branches;
+    let chain = common::chain("ur10");
+    let nearest = UrIk::new(chain.clone(), IkTolerances::default()).unwrap();
+    let all = UrIk::new(chain.clone(), IkTolerances::default())
+        .unwrap()
+        .with_branches(Branches::All);
+    let mut rng = common::rng(77);
+    for _ in 0..200 {
+        let q = common::random_q(&chain, &mut rng);
+        let target = chain.tcp_pose(&q);
+        let a = nearest.solve(&target, Some(&q)).unwrap();
+        let b = all.solve(&target, Some(&q)).unwrap();
+        assert!(a.len() <= 8 && b.len() >= a.len());
+        for s in a.iter() {
+            assert!(b.contains_near(s, 1e-12));
+            chain.validate_joints(s).unwrap();
+        }
+        // Every solution of the full set is one of the roots on some branch: same pose.
+        for s in b.iter() {
+            let (dp, dr) = pose_error(&chain.tcp_pose(s), &target);
+            assert!(dp < 1e-9 && dr < 1e-9);
+        }
+    }
+}

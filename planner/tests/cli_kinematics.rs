@@ -108,7 +108,7 @@ fn ik_solutions_reproduce_the_pose_and_the_seed_comes_first() {
     let (code, v) = prophet(&args);
     assert_eq!(code, 0);
     let sols = v["solutions"].as_array().unwrap();
-    assert!(sols.len() >= 8);
+    assert!((1..=8).contains(&sols.len()), "{}", sols.len());
     let first: Vec<f64> = sols[0]
         .as_array()
         .unwrap()

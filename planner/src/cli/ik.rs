@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use prophet_ik::{IkError, IkSolver, IkTolerances, NumericIk, NumericIkSettings, UrIk};
+use prophet_ik::{Branches, IkError, IkSolver, IkTolerances, NumericIk, NumericIkSettings, UrIk};
 use serde_json::json;
 
 use super::common::{parse_numbers, parse_pose, print_json, CliError, RobotArgs};
@@ -18,6 +18,13 @@ pub enum SolverChoice {
     Numeric,
 }
 
+/// Which 2 pi branches the closed-form solver returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BranchChoice {
+    Nearest,
+    All,
+}
+
 /// Inverse kinematics: prints every solution found within the joint limits, nearest to the seed first.
 #[derive(Debug, clap::Args)]
 pub struct IkArgs {
@@ -31,6 +38,10 @@ pub struct IkArgs {
     pub seed: Option<String>,
     #[arg(long, value_enum, default_value_t = SolverChoice::Auto)]
     pub solver: SolverChoice,
+    /// Closed-form solver: per root, the 2 pi branch of each joint nearest the seed (at most 8
+    /// solutions), or every branch within the limits.
+    #[arg(long, value_enum, default_value_t = BranchChoice::Nearest)]
+    pub branches: BranchChoice,
     /// Distinct solutions wanted from the numerical solver.
     #[arg(long, default_value_t = 8)]
     pub max_solutions: usize,
@@ -60,6 +71,10 @@ pub fn run(args: &IkArgs) -> Result<ExitCode, CliError> {
         rotation: args.rotation_tolerance,
     };
     let bad = |e: IkError| CliError::bad_input(e.kind(), e.to_string());
+    let branches = match args.branches {
+        BranchChoice::Nearest => Branches::NearestToSeed,
+        BranchChoice::All => Branches::All,
+    };
     let numeric = |chain| {
         let settings = NumericIkSettings {
             tolerances,
@@ -71,10 +86,14 @@ pub fn run(args: &IkArgs) -> Result<ExitCode, CliError> {
             .map_err(bad)
     };
     let solver: Box<dyn IkSolver> = match args.solver {
-        SolverChoice::Ur => Box::new(UrIk::new(chain, tolerances).map_err(bad)?),
+        SolverChoice::Ur => Box::new(
+            UrIk::new(chain, tolerances)
+                .map_err(bad)?
+                .with_branches(branches),
+        ),
         SolverChoice::Numeric => numeric(chain)?,
         SolverChoice::Auto => match UrIk::new(chain.clone(), tolerances) {
-            Ok(s) => Box::new(s),
+            Ok(s) => Box::new(s.with_branches(branches)),
             Err(IkError::NotUrStructure { .. }) => numeric(chain)?,
             Err(e) => return Err(bad(e)),
         },
