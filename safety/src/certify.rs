@@ -232,6 +232,28 @@ fn certify_points<'a>(
             }
         }
     }
+    // The advancement reports the distances it met, which can miss the closest configuration
+    // (or report none when nothing came within range): the exact clearance at every point
+    // completes the minimum, so "the minimum clearance and where" is at least as low as any
+    // point of the path.
+    let last_segment = pts.len().saturating_sub(2);
+    for (i, q) in pts.iter().enumerate() {
+        let w = world.clearance(q);
+        if w.distance < cert.min_clearance {
+            let (segment, t) = if i == 0 {
+                (0, 0.0)
+            } else {
+                ((i - 1).min(last_segment), 1.0)
+            };
+            let t = if pts.len() == 1 { 0.0 } else { t };
+            cert = Certificate {
+                min_clearance: w.distance,
+                witness: Some(w),
+                segment,
+                t,
+            };
+        }
+    }
     Ok(cert)
 }
 

@@ -117,3 +117,20 @@ fn certify_path_reports_position_limits_before_collisions() {
         matches!(v.kind, ViolationKind::PositionLimit { ref joint, .. } if joint == "shoulder_pan_joint")
     );
 }
+
+#[test]
+fn the_reported_minimum_clearance_is_never_above_the_clearance_at_any_point() {
+    let scene = load("cert_min", &ur10_scene(ball()));
+    let world = CollisionWorld::from_scene(&scene).unwrap();
+    // A single configuration, and a short path, both clear.
+    let q0 = vec![0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+    let q1 = vec![0.05, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+    for path in [vec![q0.clone()], vec![q0.clone(), q1.clone()]] {
+        let cert = certify_path(&world, &path, 0.0).unwrap();
+        assert!(cert.min_clearance.is_finite());
+        for q in &path {
+            assert!(cert.min_clearance <= world.clearance(q).distance + 1e-12);
+        }
+        assert!(cert.witness.is_some());
+    }
+}
