@@ -180,11 +180,18 @@ impl CollisionWorld {
     /// Forward kinematics of every body: world poses and AABBs into the scratch.
     pub(crate) fn place_bodies(&self, q: &[f64], s: &mut Scratch) {
         self.chain.joint_frames_into(q, &mut s.joints);
-        for (i, b) in self.bodies.iter().enumerate() {
-            let pose = to_pose(&(s.joints[b.frame] * b.local));
-            s.aabbs[i] = b.local_aabb.transform_by(&pose);
-            s.poses[i] = pose;
+        for i in 0..self.bodies.len() {
+            self.place_body(i, s);
         }
+    }
+
+    /// World pose and AABB of body `i` from the joint frames already in the scratch.
+    #[inline]
+    pub(crate) fn place_body(&self, i: usize, s: &mut Scratch) {
+        let b = &self.bodies[i];
+        let pose = to_pose(&(s.joints[b.frame] * b.local));
+        s.aabbs[i] = b.local_aabb.transform_by(&pose);
+        s.poses[i] = pose;
     }
 
     /// Signed distance of body `b` (at `pose`) to obstacle `o`, if not beyond `cutoff`.

@@ -26,21 +26,32 @@
 //! frame never move relative to each other: `D_ij = 0`.) This is much smaller than
 //! `D_i + D_j` of the world-frame bounds, which counts the common upstream motion twice.
 //!
-//! # Advancement
-//! At `t`, every checked pair with distance `d` (exact, from the narrow phase) allows the step
-//! `tau` with `D(tau) = d - margin` (`D` the world-frame bound of the body for an obstacle, the
-//! relative bound `D_ij` for a self pair); the step taken is the
-//! smallest over the pairs. Pairs whose AABB gap already exceeds the reach of the current step
-//! need no exact distance. The segment is [`SegmentCheck::Safe`] when `t` reaches 1, and
-//! [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance` (default 1e-6 m) of the
-//! margin: configurations closer than `margin + tolerance` are reported unsafe, so the check is
-//! conservative by at most `tolerance`, and exact otherwise up to the bound and the narrow
-//! phase's accuracy (about 1e-9 m), not up to a sampling resolution.
+//! # Advancement with per-pair horizons
+//! `D(tau)`, computed at `t`, bounds the motion over `[t, t + tau]` for every `tau >= 0`. A pair
+//! (`D` the world-frame bound of the body for an obstacle, the relative bound `D_ij` for a self
+//! pair) with distance `d` at `t` (exact, from the narrow phase) is therefore proven at least
+//! `margin` apart up to its horizon `t + tau`, `D(tau) = d - margin`. Each pair keeps its own
+//! horizon: the check jumps to the earliest horizon and re-evaluates only the pairs whose
+//! horizon it reached (the others stay proven), so a pair far away costs one query per segment
+//! instead of one per step of the closest pair. The horizons of a pair follow each other without
+//! gaps, so every pair is proven on `[0, t]` at every `t` the check reaches.
+//!
+//! Candidates: every checked self pair, and the obstacles whose AABB gap to a body at `t = 0` is
+//! below `D(1) + margin + tolerance` of that body (the others cannot come within the margin
+//! anywhere on the segment). A pair whose AABB gap (a lower bound of its distance) already
+//! proves it clear for the rest of the segment, or whose narrow phase finds it beyond its reach
+//! over the rest, needs no further query. The segment is [`SegmentCheck::Safe`] when the earliest
+//! horizon reaches 1, and [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance`
+//! (default 1e-6 m) of the margin (every pair is proven on `[0, t_start]`): configurations closer
+//! than `margin + tolerance` are reported unsafe, so the check is conservative by at most
+//! `tolerance`, and exact otherwise up to the bound and the narrow phase's accuracy (about
+//! 1e-9 m), not up to a sampling resolution.
 //!
 //! `t_end` of the unsafe interval is found by sampling forward from `t_start` at
-//! `interval_resolution` (a report for people and repair, not part of the certificate).
+//! `interval_resolution` (a report for people and repair, not part of the certificate); samples
+//! that the motion bound proves still too close are skipped without a query, with the same result.
 
-use crate::clearance::{aabb_gap, prunable, Scratch, Witness};
+use crate::clearance::{aabb_gap, Scratch, Witness};
 use crate::collision_model::Body;
 use crate::world::CollisionWorld;
 use prophet_ik::Motion;
@@ -119,6 +130,15 @@ impl SegmentCheck {
     }
 }
 
+/// A checked pair of the advancement and the `t` up to which it is proven clear.
+#[derive(Debug, Clone, Copy)]
+struct PairHorizon {
+    body: usize,
+    obstacle: Option<usize>,
+    other: Option<usize>,
+    horizon: f64,
+}
+
 /// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
 #[inline]
 fn step_for(a: f64, b: f64, a_s: f64, gap: f64) -> f64 {
@@ -169,9 +189,17 @@ impl CollisionWorld {
     /// terms of `A`, `B`, `A_s` (module doc) into the scratch, `lo` in `0..=dof`: entry `lo` is
     /// the bound of the body's motion relative to frame `lo` (entry 0: the world).
     fn body_speeds(&self, s: &mut Scratch, qa: &[f64], qb: &[f64]) {
+        for bi in 0..self.bodies.len() {
+            self.body_speed(s, bi, qa, qb);
+        }
+    }
+
+    /// [`Self::body_speeds`] of body `bi` only.
+    fn body_speed(&self, s: &mut Scratch, bi: usize, qa: &[f64], qb: &[f64]) {
         let joints = self.chain.joints();
         let stride = self.dof() + 1;
-        for (bi, body) in self.bodies.iter().enumerate() {
+        let body = &self.bodies[bi];
+        {
             let c = s.joints[body.frame] * body.sphere_center;
             let r = body.sphere_radius;
             let base = bi * stride;
@@ -215,6 +243,24 @@ impl CollisionWorld {
         (s.speed_a[k], s.speed_b[k], s.speed_static[k])
     }
 
+    /// `(A, B, A_s)` bounding the relative motion of a checked pair: the body's world-frame
+    /// bound against an obstacle, the downstream body relative to the upstream body's frame for
+    /// a self pair.
+    #[inline]
+    fn pair_speed(&self, s: &Scratch, body: usize, other: Option<usize>) -> (f64, f64, f64) {
+        match other {
+            None => self.speed(s, body, 0),
+            Some(j) => {
+                let (fi, fj) = (self.bodies[body].frame, self.bodies[j].frame);
+                if fi <= fj {
+                    self.speed(s, j, fi)
+                } else {
+                    self.speed(s, body, fj)
+                }
+            }
+        }
+    }
+
     fn advance(
         &self,
         s: &mut Scratch,
@@ -228,76 +274,102 @@ impl CollisionWorld {
         let mut seen = f64::INFINITY;
         let mut seen_t = 0.0;
         let mut seen_w: Option<Witness> = None;
-        let mut lower_bound = f64::INFINITY;
-        for step in 0..settings.max_steps {
-            for k in 0..qa.len() {
-                s.q[k] = qa[k] + t * (qb[k] - qa[k]);
-            }
-            let q = std::mem::take(&mut s.q);
-            self.place_bodies(&q, s);
-            s.q = q;
-            self.body_speeds(s, qa, qb);
-            let mut tau = 1.0 - t;
-            let mut unsafe_hit: Option<Witness> = None;
-
-            // Arm-scene pairs.
-            for bi in 0..self.bodies.len() {
-                let (a, b, a_s) = self.speed(s, bi, 0);
-                let pose = s.poses[bi];
-                let tau_cell = std::cell::Cell::new(tau);
-                let bound = || reach_in(a, b, a_s, tau_cell.get()) + margin + tol;
-                self.for_obstacles_near(bi, &s.aabbs[bi], &bound, |o| {
-                    let cutoff = bound();
-                    if let Some(h) = self.body_obstacle(bi, &pose, o, cutoff) {
-                        if h.dist < seen {
-                            seen = h.dist;
-                            seen_t = t;
-                            seen_w = Some(self.witness(bi, Body::Obstacle(o), &h));
-                        }
-                        let gap = h.dist - margin;
-                        if gap <= tol {
-                            unsafe_hit = Some(self.witness(bi, Body::Obstacle(o), &h));
-                            return false;
-                        }
-                        let tp = step_for(a, b, a_s, gap);
-                        if tp < tau_cell.get() {
-                            tau_cell.set(tp);
-                        }
-                    }
+        self.place_at(s, qa, qb, t);
+        self.body_speeds(s, qa, qb);
+        // Candidate pairs (module doc, "Per-pair horizons"): every self pair, and the obstacles
+        // whose AABB gap to a body is below the body's reach over the whole segment.
+        let mut pairs: Vec<PairHorizon> = Vec::new();
+        for bi in 0..self.bodies.len() {
+            let (a, b, a_s) = self.speed(s, bi, 0);
+            let whole = reach_in(a, b, a_s, 1.0) + margin + tol;
+            self.for_obstacles_near(
+                bi,
+                &s.aabbs[bi],
+                || whole,
+                |o| {
+                    pairs.push(PairHorizon {
+                        body: bi,
+                        obstacle: Some(o),
+                        other: None,
+                        horizon: 0.0,
+                    });
                     true
-                });
-                tau = tau_cell.get();
-                if unsafe_hit.is_some() {
+                },
+            );
+        }
+        for &(i, j) in &self.self_pairs {
+            pairs.push(PairHorizon {
+                body: i as usize,
+                obstacle: None,
+                other: Some(j as usize),
+                horizon: 0.0,
+            });
+        }
+        // Bodies placed (pose, AABB, motion bound) at the current `t`: only those of the pairs
+        // re-evaluated there.
+        let mut placed = vec![true; self.bodies.len()];
+        for step in 0..settings.max_steps {
+            if step > 0 {
+                for k in 0..qa.len() {
+                    s.q[k] = qa[k] + t * (qb[k] - qa[k]);
+                }
+                self.chain.joint_frames_into(&s.q, &mut s.joints);
+                placed.fill(false);
+            }
+            let mut unsafe_hit: Option<Witness> = None;
+            let mut next = 1.0f64;
+            for p in pairs.iter_mut() {
+                if p.horizon > t {
+                    next = next.min(p.horizon);
+                    continue;
+                }
+                for bi in std::iter::once(p.body).chain(p.other) {
+                    if !placed[bi] {
+                        self.place_body(bi, s);
+                        self.body_speed(s, bi, qa, qb);
+                        placed[bi] = true;
+                    }
+                }
+                let (a, b, a_s) = self.pair_speed(s, p.body, p.other);
+                let rest = 1.0 - t;
+                let other_aabb = match (p.obstacle, p.other) {
+                    (Some(o), _) => &self.obstacles[o].aabb,
+                    (None, Some(j)) => &s.aabbs[j],
+                    (None, None) => unreachable!("a pair has an obstacle or a second body"),
+                };
+                // The AABB gap bounds the distance from below: when it keeps the pair clear
+                // for the rest of the segment, no exact distance is needed.
+                let g = aabb_gap(&s.aabbs[p.body], other_aabb);
+                if g > 0.0 && g - margin > tol && step_for(a, b, a_s, g - margin) >= rest {
+                    p.horizon = f64::INFINITY;
+                    continue;
+                }
+                let cutoff = reach_in(a, b, a_s, rest) + margin + tol;
+                let (hit, owner) = match (p.obstacle, p.other) {
+                    (Some(o), _) => (
+                        self.body_obstacle(p.body, &s.poses[p.body], o, cutoff),
+                        Body::Obstacle(o),
+                    ),
+                    (None, Some(j)) => (self.body_body(p.body, j, s, cutoff), self.bodies[j].owner),
+                    (None, None) => unreachable!("a pair has an obstacle or a second body"),
+                };
+                let Some(h) = hit else {
+                    // Farther than its reach over the rest of the segment.
+                    p.horizon = f64::INFINITY;
+                    continue;
+                };
+                if h.dist < seen {
+                    seen = h.dist;
+                    seen_t = t;
+                    seen_w = Some(self.witness(p.body, owner, &h));
+                }
+                let gap = h.dist - margin;
+                if gap <= tol {
+                    unsafe_hit = Some(self.witness(p.body, owner, &h));
                     break;
                 }
-            }
-            // Self pairs.
-            if unsafe_hit.is_none() {
-                for &(i, j) in &self.self_pairs {
-                    let (i, j) = (i as usize, j as usize);
-                    // Motion of the downstream body relative to the upstream body's frame.
-                    let (fi, fj) = (self.bodies[i].frame, self.bodies[j].frame);
-                    let (down, lo) = if fi <= fj { (j, fi) } else { (i, fj) };
-                    let (a, b, a_s) = self.speed(s, down, lo);
-                    let cutoff = reach_in(a, b, a_s, tau) + margin + tol;
-                    if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), cutoff) {
-                        continue;
-                    }
-                    if let Some(h) = self.body_body(i, j, s, cutoff) {
-                        let owner = self.bodies[j].owner;
-                        if h.dist < seen {
-                            seen = h.dist;
-                            seen_t = t;
-                            seen_w = Some(self.witness(i, owner, &h));
-                        }
-                        let gap = h.dist - margin;
-                        if gap <= tol {
-                            unsafe_hit = Some(self.witness(i, owner, &h));
-                            break;
-                        }
-                        tau = tau.min(step_for(a, b, a_s, gap));
-                    }
-                }
+                p.horizon = t + step_for(a, b, a_s, gap);
+                next = next.min(p.horizon);
             }
             if let Some(w) = unsafe_hit {
                 let t_end = self.unsafe_end(s, qa, qb, t, margin, settings);
@@ -307,19 +379,17 @@ impl CollisionWorld {
                     witness: w,
                 };
             }
-            // Every pair keeps at least margin over [t, t + tau] (the binding pair exactly
-            // reaches it unless the segment's end came first).
-            lower_bound = lower_bound.min(margin);
-            if t + tau >= 1.0 {
+            // Every pair keeps at least margin up to its horizon, and `next` is the earliest.
+            if next >= 1.0 {
                 return SegmentCheck::Safe {
-                    min_clearance_lower_bound: lower_bound.max(margin),
+                    min_clearance_lower_bound: margin,
                     min_clearance_seen: seen,
                     at_t: seen_t,
                     witness: seen_w,
                     steps: step + 1,
                 };
             }
-            t += tau;
+            t = next;
         }
         // Out of steps: conservative.
         let w = seen_w.unwrap_or_else(Witness::none);
@@ -328,6 +398,16 @@ impl CollisionWorld {
             t_end: self.unsafe_end(s, qa, qb, t, margin, settings),
             witness: w,
         }
+    }
+
+    /// Places every body at `q(t)` of the segment.
+    fn place_at(&self, s: &mut Scratch, qa: &[f64], qb: &[f64], t: f64) {
+        for k in 0..qa.len() {
+            s.q[k] = qa[k] + t * (qb[k] - qa[k]);
+        }
+        let q = std::mem::take(&mut s.q);
+        self.place_bodies(&q, s);
+        s.q = q;
     }
 
     /// First sampled `t > t0` (samples `t0 + n * interval_resolution`, and 1) where the
@@ -368,17 +448,7 @@ impl CollisionWorld {
                 continue;
             }
             self.body_speeds(s, qa, qb);
-            let (a, b, a_s) = match v.other_body {
-                None => self.speed(s, v.body, 0),
-                Some(j) => {
-                    let (fi, fj) = (self.bodies[v.body].frame, self.bodies[j].frame);
-                    if fi <= fj {
-                        self.speed(s, j, fi)
-                    } else {
-                        self.speed(s, v.body, fj)
-                    }
-                }
-            };
+            let (a, b, a_s) = self.pair_speed(s, v.body, v.other_body);
             let gap = margin - v.hit.dist.max(0.0);
             if gap > 0.0 {
                 invalid_before = t + step_for(a, b, a_s, gap);
