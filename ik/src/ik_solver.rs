@@ -112,21 +112,39 @@ impl Solutions {
         self.iter()
             .any(|s| s.iter().zip(q).all(|(a, b)| (a - b).abs() <= tolerance))
     }
-    /// Sorts the solutions by Euclidean joint-space distance from `seed`, nearest first.
+    /// Sorts the solutions by Euclidean joint-space distance from `seed`, nearest first (in
+    /// place: a selection sort, for the handful of solutions IK returns).
     pub fn sort_by_distance(&mut self, seed: &[f64]) {
+        let n = self.len();
+        let dof = self.dof;
         let d = |s: &[f64]| {
             s.iter()
                 .zip(seed)
                 .map(|(a, b)| (a - b) * (a - b))
                 .sum::<f64>()
         };
-        let mut order: Vec<(f64, usize)> = self.iter().map(d).zip(0..).collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut values = Vec::with_capacity(self.values.len());
-        for (_, i) in order {
-            values.extend_from_slice(self.get(i));
+        let mut keys: Vec<f64> = self.iter().map(d).collect();
+        for i in 0..n {
+            let mut best = i;
+            for j in i + 1..n {
+                if keys[j] < keys[best] {
+                    best = j;
+                }
+            }
+            if best != i {
+                keys.swap(i, best);
+                for k in 0..dof {
+                    self.values.swap(i * dof + k, best * dof + k);
+                }
+            }
         }
-        self.values = values;
+    }
+    /// An empty set with room for `n` solutions.
+    pub fn with_capacity(dof: usize, n: usize) -> Self {
+        Solutions {
+            dof,
+            values: Vec::with_capacity(dof * n),
+        }
     }
     pub fn to_vecs(&self) -> Vec<Vec<f64>> {
         self.iter().map(<[f64]>::to_vec).collect()

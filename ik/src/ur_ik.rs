@@ -316,7 +316,7 @@ impl IkSolver for UrIk {
             }
         }
         roots.truncate(kept);
-        let mut out = Solutions::new(6);
+        let mut out = Solutions::with_capacity(6, 8);
         let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
         let joints = self.chain.joints();
         for root in &mut roots {
