@@ -307,8 +307,12 @@ impl IkSolver for UrIk {
         // distinct roots are then distinct, so they need no further comparison.
         let mut kept = 0;
         for i in 0..roots.len() {
+            // Roots lie in (-pi, pi], so equal angles differ by about 0 or 2 pi.
             let same = |a: &[f64; 6], b: &[f64; 6]| {
-                a.iter().zip(b).all(|(x, y)| wrap(x - y).abs() <= 1e-9)
+                a.iter().zip(b).all(|(x, y)| {
+                    let d = (x - y).abs();
+                    d <= 1e-9 || (d - TAU).abs() <= 1e-9
+                })
             };
             if !roots[..kept].iter().any(|r| same(r, &roots[i])) {
                 roots[kept] = roots[i];
