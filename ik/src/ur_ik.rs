@@ -334,7 +334,30 @@ impl IkSolver for UrIk {
                     continue;
                 }
             }
-            // Every branch q + 2 pi k of every joint that stays within its limits.
+            let mut q = [0.0; 6];
+            if self.branches == Branches::NearestToSeed {
+                // Per joint, the branch q + 2 pi k (k in -1, 0, 1) within the limits nearest
+                // the seed.
+                let mut ok = true;
+                for i in 0..6 {
+                    let l = &joints[i].limits;
+                    let (mut best, mut gap) = (f64::NAN, f64::INFINITY);
+                    for k in [-TAU, 0.0, TAU] {
+                        let v = root[i] + k;
+                        let d = (v - seed[i]).abs();
+                        if v >= l.lower && v <= l.upper && d < gap {
+                            (best, gap) = (v, d);
+                        }
+                    }
+                    ok &= gap.is_finite();
+                    q[i] = best;
+                }
+                if ok {
+                    out.push(&q);
+                }
+                continue;
+            }
+            // Every branch q + 2 pi k (k in -1, 0, 1) of every joint within its limits.
             let mut branches: [[f64; 3]; 6] = [[0.0; 3]; 6];
             let mut counts = [0usize; 6];
             for i in 0..6 {
@@ -350,28 +373,13 @@ impl IkSolver for UrIk {
             if counts.contains(&0) {
                 continue;
             }
-            let mut q = [0.0; 6];
-            match self.branches {
-                Branches::NearestToSeed => {
-                    for i in 0..6 {
-                        q[i] = branches[i][..counts[i]]
-                            .iter()
-                            .copied()
-                            .min_by(|a, b| (a - seed[i]).abs().total_cmp(&(b - seed[i]).abs()))
-                            .expect("at least one branch");
-                    }
-                    out.push(&q);
+            let total: usize = counts.iter().product();
+            for mut n in 0..total {
+                for i in 0..6 {
+                    q[i] = branches[i][n % counts[i]];
+                    n /= counts[i];
                 }
-                Branches::All => {
-                    let total: usize = counts.iter().product();
-                    for mut n in 0..total {
-                        for i in 0..6 {
-                            q[i] = branches[i][n % counts[i]];
-                            n /= counts[i];
-                        }
-                        out.push(&q);
-                    }
-                }
+                out.push(&q);
             }
         }
         if out.is_empty() {
