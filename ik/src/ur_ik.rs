@@ -321,6 +321,9 @@ impl IkSolver for UrIk {
         }
         roots.truncate(kept);
         let mut out = Solutions::with_capacity(6, 8);
+        // Nearest-branch solutions with their squared distance from the seed, sorted below
+        // (at most 8: the roots are de-duplicated).
+        let mut nearest: Vec<(f64, [f64; 6])> = Vec::with_capacity(8);
         let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
         let joints = self.chain.joints();
         for root in &mut roots {
@@ -353,7 +356,12 @@ impl IkSolver for UrIk {
                     q[i] = best;
                 }
                 if ok {
-                    out.push(&q);
+                    let d = q
+                        .iter()
+                        .zip(&seed)
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum::<f64>();
+                    nearest.push((d, q));
                 }
                 continue;
             }
@@ -382,6 +390,12 @@ impl IkSolver for UrIk {
                 out.push(&q);
             }
         }
+        if !nearest.is_empty() {
+            nearest.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            for (_, q) in &nearest {
+                out.push(q);
+            }
+        }
         if out.is_empty() {
             // No root within the limits: the best residual a limit-respecting descent from the
             // seed reaches says how far off the pose is.
@@ -399,7 +413,9 @@ impl IkSolver for UrIk {
                 attempts: 1,
             });
         }
-        out.sort_by_distance(&seed);
+        if self.branches == Branches::All {
+            out.sort_by_distance(&seed);
+        }
         Ok(out)
     }
 }
