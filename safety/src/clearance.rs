@@ -205,6 +205,36 @@ impl CollisionWorld {
     ) -> Option<Hit> {
         let body = &self.bodies[b];
         let obs = &self.obstacles[o];
+        // A capsule is its axis segment grown by a ball, so its signed distance is the
+        // segment's minus the radius, exactly. parry 0.31's GJK against the round capsule stops
+        // early (an absolute duplicate-point test in its simplex) and over-reports separated
+        // distances by up to 1.5e-5 m (measured against coal, safety/tests/clearance_reference.rs);
+        // against the segment it is within 1e-8 m.
+        if let Some(capsule) = obs.shape.as_capsule() {
+            let r = capsule.radius;
+            let c = query::contact(
+                pose,
+                body.shape.as_ref(),
+                &obs.world,
+                &capsule.segment,
+                cutoff + r,
+            );
+            return match c {
+                Ok(Some(c)) => Some(Hit {
+                    dist: c.dist - r,
+                    pa: c.point1,
+                    pb: c.point2 - c.normal1 * r,
+                    n: c.normal1,
+                }),
+                Ok(None) => None,
+                Err(_) => Some(Hit {
+                    dist: f64::NEG_INFINITY,
+                    pa: pose.translation,
+                    pb: obs.world.translation,
+                    n: Vector::ZERO,
+                }),
+            };
+        }
         let c = query::contact(
             pose,
             body.shape.as_ref(),

@@ -316,7 +316,7 @@ fn reference_files_cover_more_than_a_thousand_cases_within_the_activation_distan
 // a ~3 mm simplex edge a point 1.3e-5 m off the edge is rejected, and `closest_points` returns the
 // upper-bound witnesses with a 1.3e-5 m duality gap.
 #[test]
-#[ignore = "parry 0.31 GJK stalls on curved obstacles: 317/16,750 separated capsule pairs (worst 1.52e-5 m) and 426/17,720 separated cylinder pairs (worst 1.20e-5 m) exceed 1e-6 m, prophet too large"]
+#[ignore = "parry 0.31 GJK stalls on cylinders: 426/17,720 separated cylinder pairs (worst 1.20e-5 m) exceed 1e-6 m, prophet too large; capsules fixed (segment minus radius: worst 5e-11 m)"]
 fn primitive_obstacle_distances_match_coal_to_a_micrometre() {
     let c = compare_file("clearance_reference_primitives.json");
     c.report("primitives");
@@ -330,7 +330,7 @@ fn primitive_obstacle_distances_match_coal_to_a_micrometre() {
 // same GJK stall as the primitive test puts 20 separated capsule pairs (worst 1.13e-5 m) and 22
 // separated cylinder pairs (worst 8.6e-6 m) above 1e-6 m.
 #[test]
-#[ignore = "parry 0.31: EPA underestimates 1/18 penetrating mesh pairs by 2.26e-4 m; GJK stall puts 20/1,394 separated capsule (worst 1.13e-5 m) and 22/1,046 cylinder pairs (worst 8.6e-6 m) above 1e-6 m"]
+#[ignore = "parry 0.31: EPA underestimates 1/18 penetrating mesh pairs by 2.26e-4 m; GJK stall puts 22/1,046 separated cylinder pairs (worst 8.6e-6 m) above 1e-6 m; capsules fixed"]
 fn convex_mesh_obstacle_distances_match_coal_to_a_tenth_of_a_millimetre() {
     let c = compare_file("clearance_reference_meshes.json");
     c.report("meshes");
