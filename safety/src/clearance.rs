@@ -210,43 +210,16 @@ impl CollisionWorld {
         // early (an absolute duplicate-point test in its simplex) and over-reports separated
         // distances by up to 1.5e-5 m (measured against coal, safety/tests/clearance_reference.rs);
         // against the segment it is within 1e-8 m.
-        if let Some(capsule) = obs.shape.as_capsule() {
-            let r = capsule.radius;
-            let c = query::contact(
-                pose,
-                body.shape.as_ref(),
-                &obs.world,
-                &capsule.segment,
-                cutoff + r,
-            );
-            return match c {
-                Ok(Some(c)) => Some(Hit {
-                    dist: c.dist - r,
-                    pa: c.point1,
-                    pb: c.point2 - c.normal1 * r,
-                    n: c.normal1,
-                }),
-                Ok(None) => None,
-                Err(_) => Some(Hit {
-                    dist: f64::NEG_INFINITY,
-                    pa: pose.translation,
-                    pb: obs.world.translation,
-                    n: Vector::ZERO,
-                }),
-            };
-        }
-        let c = query::contact(
-            pose,
-            body.shape.as_ref(),
-            &obs.world,
-            obs.shape.as_ref(),
-            cutoff,
-        );
+        let (shape, grow): (&dyn parry3d_f64::shape::Shape, f64) = match obs.shape.as_capsule() {
+            Some(capsule) => (&capsule.segment, capsule.radius),
+            None => (obs.shape.as_ref(), 0.0),
+        };
+        let c = query::contact(pose, body.shape.as_ref(), &obs.world, shape, cutoff + grow);
         let hit = match c {
             Ok(Some(c)) => Some(Hit {
-                dist: c.dist,
+                dist: c.dist - grow,
                 pa: c.point1,
-                pb: c.point2,
+                pb: c.point2 - c.normal1 * grow,
                 n: c.normal1,
             }),
             Ok(None) => None,
