@@ -409,16 +409,19 @@ impl Chain {
     /// The geometric Jacobian (6 x dof) of the TCP at `q`: rows 0-2 map joint velocities to the
     /// TCP's linear velocity, rows 3-5 to its angular velocity, both in the world frame.
     pub fn tcp_jacobian(&self, q: &[f64]) -> Matrix6xX<f64> {
-        let mut frames = vec![Isometry3::identity(); self.dof() + 1];
-        self.joint_frames_into(q, &mut frames);
+        // Frames on the stack for arms of up to 8 joints (all of them in practice).
+        let mut stack = [Isometry3::identity(); 9];
+        let mut heap = Vec::new();
+        let frames: &mut [Isometry3<f64>] = if self.dof() < stack.len() {
+            &mut stack[..self.dof() + 1]
+        } else {
+            heap.resize(self.dof() + 1, Isometry3::identity());
+            &mut heap
+        };
+        self.joint_frames_into(q, frames);
         let tcp = frames[self.dof()] * self.tcp_in_frame;
         let mut jac = Matrix6xX::zeros(self.dof());
-        self.point_jacobian_into(
-            &frames,
-            self.dof(),
-            &tcp.translation.vector.into(),
-            &mut jac,
-        );
+        self.point_jacobian_into(frames, self.dof(), &tcp.translation.vector.into(), &mut jac);
         jac
     }
 
