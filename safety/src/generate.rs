@@ -1002,6 +1002,38 @@ fn object(
 }
 
 /// A TCP orientation whose z axis is `approach`, rolled by `roll` about it.
+/// Three grasp candidates at `site` approached roughly along `inward` (horizontal): yaw within
+/// `max_yaw` and pitch within 0.15 rad of it, roll 0 or pi/2 (+- 0.2 rad); each with the back-off
+/// distance `back` of its witness path.
+fn horizontal_candidates(
+    rng: &mut ChaCha8Rng,
+    site: &nalgebra::Point3<f64>,
+    inward: &Vector3<f64>,
+    max_yaw: f64,
+    back: f64,
+) -> Vec<(Isometry3<f64>, f64)> {
+    (0..3)
+        .map(|_| {
+            let a = UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                rng.random_range(-max_yaw..max_yaw),
+            ) * UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(inward.cross(&Vector3::z())),
+                rng.random_range(-0.15..0.15),
+            ) * inward;
+            let roll =
+                if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
+            (
+                Isometry3::from_parts(
+                    Translation3::from(site.coords),
+                    frame_from_approach(a, roll),
+                ),
+                back,
+            )
+        })
+        .collect()
+}
+
 fn frame_from_approach(approach: Vector3<f64>, roll: f64) -> UnitQuaternion<f64> {
     let z = approach.normalize();
     let reference = if z.z.abs() > 0.9 {
@@ -1122,23 +1154,7 @@ fn shelf_layout(rng: &mut ChaCha8Rng) -> Layout {
         y: (-(width / 2.0 - 0.05), width / 2.0 - 0.05),
     };
     let inward = frame.rotation * Vector3::x();
-    let mut candidates = Vec::new();
-    for _ in 0..3 {
-        let a = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.25..0.25))
-            * UnitQuaternion::from_axis_angle(
-                &nalgebra::Unit::new_normalize(inward.cross(&Vector3::z())),
-                rng.random_range(-0.15..0.15),
-            )
-            * inward;
-        let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
-        candidates.push((
-            Isometry3::from_parts(
-                Translation3::from(site.coords),
-                frame_from_approach(a, roll),
-            ),
-            inside + 0.12,
-        ));
-    }
+    let candidates = horizontal_candidates(rng, &site, &inward, 0.25, inside + 0.12);
     Layout {
         fixtures,
         candidates,
@@ -1283,23 +1299,7 @@ fn window_layout(rng: &mut ChaCha8Rng) -> Layout {
     );
     let site = frame * nalgebra::Point3::from(site_local);
     let inward = frame.rotation * Vector3::x();
-    let mut candidates = Vec::new();
-    for _ in 0..3 {
-        let a = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.15..0.15))
-            * UnitQuaternion::from_axis_angle(
-                &nalgebra::Unit::new_normalize(inward.cross(&Vector3::z())),
-                rng.random_range(-0.15..0.15),
-            )
-            * inward;
-        let roll = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 } + rng.random_range(-0.2..0.2);
-        candidates.push((
-            Isometry3::from_parts(
-                Translation3::from(site.coords),
-                frame_from_approach(a, roll),
-            ),
-            thick + behind + 0.1,
-        ));
-    }
+    let candidates = horizontal_candidates(rng, &site, &inward, 0.15, thick + behind + 0.1);
     Layout {
         fixtures,
         candidates,

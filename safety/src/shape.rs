@@ -424,68 +424,42 @@ mod tests {
         assert_eq!(to_vector3(to_vector(&v)), v);
     }
 
+    /// Distance from a shape built from `spec` (at its own local pose) to the point `p`.
+    fn distance_to_point(spec: &ShapeSpec, p: [f64; 3]) -> f64 {
+        let s = to_parry(spec, MeshPolicy::Exact).unwrap();
+        let ball = SharedShape::ball(1e-9);
+        query::distance(
+            &to_pose(&s.local),
+            s.shape.as_ref(),
+            &Pose::translation(p[0], p[1], p[2]),
+            ball.as_ref(),
+        )
+        .unwrap()
+        .distance
+    }
+
     #[test]
     fn cylinder_axis_is_along_local_z() {
         // A cylinder of length 1 and radius 0.1 along z: the point (0, 0, 0.7) is 0.2 from its
         // cap; the point (0.7, 0, 0) is 0.6 from its side.
-        let s = to_parry(
-            &ShapeSpec::Cylinder {
-                radius: 0.1,
-                length: 1.0,
-            },
-            MeshPolicy::Exact,
-        )
-        .unwrap();
-        let pose = to_pose(&s.local);
-        let ball = SharedShape::ball(1e-9);
-        let d_cap = query::distance(
-            &pose,
-            s.shape.as_ref(),
-            &Pose::translation(0.0, 0.0, 0.7),
-            ball.as_ref(),
-        )
-        .unwrap()
-        .distance;
-        let d_side = query::distance(
-            &pose,
-            s.shape.as_ref(),
-            &Pose::translation(0.7, 0.0, 0.0),
-            ball.as_ref(),
-        )
-        .unwrap()
-        .distance;
+        let spec = ShapeSpec::Cylinder {
+            radius: 0.1,
+            length: 1.0,
+        };
+        let d_cap = distance_to_point(&spec, [0.0, 0.0, 0.7]);
+        let d_side = distance_to_point(&spec, [0.7, 0.0, 0.0]);
         assert!((d_cap - 0.2).abs() < 1e-8, "{d_cap}");
         assert!((d_side - 0.6).abs() < 1e-8, "{d_side}");
     }
 
     #[test]
     fn capsule_axis_is_along_local_z_and_length_excludes_caps() {
-        let s = to_parry(
-            &ShapeSpec::Capsule {
-                radius: 0.1,
-                length: 1.0,
-            },
-            MeshPolicy::Exact,
-        )
-        .unwrap();
-        let pose = to_pose(&s.local);
-        let ball = SharedShape::ball(1e-9);
-        let tip = query::distance(
-            &pose,
-            s.shape.as_ref(),
-            &Pose::translation(0.0, 0.0, 0.9),
-            ball.as_ref(),
-        )
-        .unwrap()
-        .distance;
-        let side = query::distance(
-            &pose,
-            s.shape.as_ref(),
-            &Pose::translation(0.0, 0.5, 0.0),
-            ball.as_ref(),
-        )
-        .unwrap()
-        .distance;
+        let spec = ShapeSpec::Capsule {
+            radius: 0.1,
+            length: 1.0,
+        };
+        let tip = distance_to_point(&spec, [0.0, 0.0, 0.9]);
+        let side = distance_to_point(&spec, [0.0, 0.5, 0.0]);
         assert!((tip - 0.3).abs() < 1e-8, "{tip}");
         assert!((side - 0.4).abs() < 1e-8, "{side}");
     }
