@@ -19,6 +19,20 @@ fn prophet(args: &[&str]) -> (i32, Value) {
     (out.status.code().unwrap(), json)
 }
 
+/// A pose printed by `prophet fk` as the `x,y,z,qx,qy,qz,qw` argument of `prophet ik`.
+fn pose_arg(p: &Value) -> String {
+    let num = |v: &Value| {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap().to_string())
+            .collect::<Vec<_>>()
+    };
+    [num(&p["position"]), num(&p["orientation"])]
+        .concat()
+        .join(",")
+}
+
 fn ur10<'a>(rest: &[&'a str]) -> Vec<&'a str> {
     let urdf: &'static str = Box::leak(repo("scenes/robots/ur10/ur10.urdf").into_boxed_str());
     let mut v = vec![urdf];
@@ -92,17 +106,7 @@ fn ik_solutions_reproduce_the_pose_and_the_seed_comes_first() {
     let mut args = vec!["fk"];
     args.extend(ur10(&["--joints", q]));
     let (_, fk) = prophet(&args);
-    let p = &fk["tcp"];
-    let num = |v: &Value| {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap().to_string())
-            .collect::<Vec<_>>()
-    };
-    let pose = [num(&p["position"]), num(&p["orientation"])]
-        .concat()
-        .join(",");
+    let pose = pose_arg(&fk["tcp"]);
     let mut args = vec!["ik"];
     args.extend(ur10(&["--pose", &pose, "--seed", q]));
     let (code, v) = prophet(&args);
@@ -196,17 +200,7 @@ fn ik_falls_back_to_the_numerical_solver_for_the_panda() {
         "--joints",
         q,
     ]);
-    let p = &fk["tcp"];
-    let num = |v: &Value| {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap().to_string())
-            .collect::<Vec<_>>()
-    };
-    let pose = [num(&p["position"]), num(&p["orientation"])]
-        .concat()
-        .join(",");
+    let pose = pose_arg(&fk["tcp"]);
     let (code, v) = prophet(&[
         "ik",
         "--robot",
