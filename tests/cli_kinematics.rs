@@ -5,7 +5,7 @@ use std::process::Command;
 use serde_json::Value;
 
 fn repo(rel: &str) -> String {
-    format!("{}/../{rel}", env!("CARGO_MANIFEST_DIR"))
+    format!("{}/../../{rel}", env!("CARGO_MANIFEST_DIR"))
 }
 
 fn prophet(args: &[&str]) -> (i32, Value) {
