@@ -1,0 +1,7 @@
+//! prophet's learned policy: the RL environment, the COR reward, the PAC/EDS learners over
+//! DDPG/TD3/SAC (on tch, behind the `train` feature) and the backend-free inference the planner
+//! runs.
+
+pub mod environment;
+
+pub use environment::{Environment, Outcome, Step};
