@@ -5,7 +5,9 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Isometry3;
-use prophet_ik::{Chain, IkSolver, IkTolerances, NumericIk, NumericIkSettings, RobotModel, UrIk};
+use prophet_ik::{
+    Chain, IkSolver, IkTolerances, NumericIk, NumericIkSettings, RobotModel, Solutions, UrIk,
+};
 use rand::{Rng, SeedableRng};
 
 fn chain(urdf: &str, base: &str, tip: &str) -> Chain {
@@ -66,6 +68,20 @@ fn kinematics(c: &mut Criterion) {
             b.iter(|| {
                 i = (i + 1) % targets.len();
                 black_box(ur_ik.solve(black_box(&targets[i]), None).unwrap())
+            })
+        },
+    );
+
+    let mut solutions = Solutions::with_capacity(6, 8);
+    c.bench_function(
+        "ur10 analytic ik, all solutions into a reused buffer (solve_into)",
+        |b| {
+            b.iter(|| {
+                i = (i + 1) % targets.len();
+                ur_ik
+                    .solve_into(black_box(&targets[i]), None, &mut solutions)
+                    .unwrap();
+                black_box(&solutions);
             })
         },
     );

@@ -139,6 +139,12 @@ impl Solutions {
             }
         }
     }
+    /// Empties the set and sets its joint count, keeping the allocation (for reuse with
+    /// [`IkSolver::solve_into`]).
+    pub fn reset(&mut self, dof: usize) {
+        self.dof = dof;
+        self.values.clear();
+    }
     /// An empty set with room for `n` solutions.
     pub fn with_capacity(dof: usize, n: usize) -> Self {
         Solutions {
@@ -163,6 +169,23 @@ pub trait IkSolver {
     /// Errors: [`IkError::Unreachable`] with the best residual when there is none; a malformed
     /// seed or a non-finite target.
     fn solve(&self, target: &Isometry3<f64>, seed: Option<&[f64]>) -> Result<Solutions, IkError>;
+
+    /// [`IkSolver::solve`] into a reused set (emptied first; empty on error), so that callers
+    /// solving many goals need not allocate per goal. Solvers that can avoid allocating
+    /// override it; the default copies the result of `solve`.
+    fn solve_into(
+        &self,
+        target: &Isometry3<f64>,
+        seed: Option<&[f64]>,
+        out: &mut Solutions,
+    ) -> Result<(), IkError> {
+        out.reset(self.chain().dof());
+        let solutions = self.solve(target, seed)?;
+        for q in solutions.iter() {
+            out.push(q);
+        }
+        Ok(())
+    }
 }
 
 /// The seed to sort by: the given one (validated) or the middle of the joint ranges.

@@ -2,7 +2,7 @@
 //! blocks of the analytic UR solver. `k` is always a unit rotation axis; `rot(k, t)` rotates by
 //! `t` radians about it.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// Below this a projected vector is treated as zero (the subproblem is degenerate).
 const DEGENERATE: f64 = 1e-12;
@@ -10,12 +10,18 @@ const DEGENERATE: f64 = 1e-12;
 pub(crate) const COS_SLACK: f64 = 1e-9;
 
 /// Rodrigues' rotation matrix about unit axis `k` (one shared sin/cos evaluation).
-#[inline]
-pub(crate) fn rot(k: &Vector3<f64>, t: f64) -> Rotation3<f64> {
+#[cfg(test)]
+pub(crate) fn rot(k: &Vector3<f64>, t: f64) -> nalgebra::Rotation3<f64> {
     let (s, c) = libm::sincos(t);
+    nalgebra::Rotation3::from_matrix_unchecked(rot_cs(k, c, s))
+}
+
+/// Rodrigues' rotation matrix about unit axis `k` by the angle with cosine `c` and sine `s`.
+#[inline]
+pub(crate) fn rot_cs(k: &Vector3<f64>, c: f64, s: f64) -> Matrix3<f64> {
     let v = 1.0 - c;
     let (x, y, z) = (k.x, k.y, k.z);
-    Rotation3::from_matrix_unchecked(Matrix3::new(
+    Matrix3::new(
         c + x * x * v,
         x * y * v - z * s,
         x * z * v + y * s,
@@ -25,7 +31,14 @@ pub(crate) fn rot(k: &Vector3<f64>, t: f64) -> Rotation3<f64> {
         z * x * v - y * s,
         z * y * v + x * s,
         c + z * z * v,
-    ))
+    )
+}
+
+/// `p` rotated about unit axis `k` by the angle with cosine `c` and sine `s` (Rodrigues'
+/// formula on the vector: cheaper than building the matrix for one product).
+#[inline]
+pub(crate) fn rotate(k: &Vector3<f64>, c: f64, s: f64, p: &Vector3<f64>) -> Vector3<f64> {
+    p * c + k.cross(p) * s + k * (k.dot(p) * (1.0 - c))
 }
 
 /// Subproblem 1: the angle `t` with `rot(k, t) p = q` (least squares when the components of `p`
@@ -40,11 +53,38 @@ pub(crate) fn sp1(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Optio
     Some(libm::atan2(k.dot(&pp.cross(&qp)), pp.dot(&qp)))
 }
 
+/// [`sp1`] with the cosine and sine of the angle as well.
+#[inline]
+pub(crate) fn sp1_root(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Option<Root> {
+    let pp = p - k * k.dot(p);
+    let qp = q - k * k.dot(q);
+    if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
+        return None;
+    }
+    let (y, x) = (k.dot(&pp.cross(&qp)), pp.dot(&qp));
+    let r = (x * x + y * y).sqrt();
+    Some(Root {
+        t: libm::atan2(y, x),
+        c: x / r,
+        s: y / r,
+    })
+}
+
+/// An angle `t` (not wrapped) with its cosine `c` and sine `s`, so that rotations by it need no
+/// further trigonometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Root {
+    pub t: f64,
+    pub c: f64,
+    pub s: f64,
+}
+
 /// The solutions of subproblem 4.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Sp4 {
-    /// Two angles (equal when the root is double).
-    Two(f64, f64),
+    /// Two angles `phi + alpha` and `phi - alpha`, and how many of them are distinct (1 when the
+    /// root is double: `2 alpha` within 1e-12 of a multiple of 2 pi).
+    Two([Root; 2], usize),
     /// No angle satisfies the equation.
     None,
     /// Every angle does (the left side does not depend on `t`).
@@ -62,13 +102,37 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     if r < DEGENERATE {
         return Sp4::Degenerate;
     }
-    let cos = (d - c) / r;
-    if cos.abs() > 1.0 + COS_SLACK {
+    sp4_phase(libm::atan2(b, a), a / r, b / r, (d - c) / r)
+}
+
+/// Subproblem 4 written `cos(t - phi) = cos_alpha`, for `phi` with cosine `c_phi` and sine
+/// `s_phi` (callers whose `h`, `k` and `p` are fixed precompute them).
+#[inline]
+pub(crate) fn sp4_phase(phi: f64, c_phi: f64, s_phi: f64, cos_alpha: f64) -> Sp4 {
+    if cos_alpha.abs() > 1.0 + COS_SLACK {
         return Sp4::None;
     }
-    let phi = libm::atan2(b, a);
-    let alpha = libm::acos(cos.clamp(-1.0, 1.0));
-    Sp4::Two(phi + alpha, phi - alpha)
+    let ca = cos_alpha.clamp(-1.0, 1.0);
+    // (1 - c)(1 + c) keeps its precision where c is near +-1.
+    let sa = ((1.0 - ca) * (1.0 + ca)).sqrt();
+    let alpha = libm::acos(ca);
+    let (cc, ss, sc, cs) = (c_phi * ca, s_phi * sa, s_phi * ca, c_phi * sa);
+    let plus = Root {
+        t: phi + alpha,
+        c: cc - ss,
+        s: sc + cs,
+    };
+    let minus = Root {
+        t: phi - alpha,
+        c: cc + ss,
+        s: sc - cs,
+    };
+    let distinct = if wrap(2.0 * alpha).abs() < 1e-12 {
+        1
+    } else {
+        2
+    };
+    Sp4::Two([plus, minus], distinct)
 }
 
 /// Wraps an angle into (-pi, pi]. Subproblem angles are sums of a few atan2 values, so a loop
@@ -112,6 +176,9 @@ mod tests {
             let q = rot(&k, t) * p;
             let got = sp1(&k, &p, &q).unwrap();
             assert!((wrap(got - t)).abs() < 1e-9, "{got} vs {t}");
+            let root = sp1_root(&k, &p, &q).unwrap();
+            assert_eq!(root.t, got);
+            assert!((root.c - t.cos()).abs() < 1e-9 && (root.s - t.sin()).abs() < 1e-9);
         }
     }
 
@@ -123,11 +190,13 @@ mod tests {
             let t = rng.random_range(-3.1..3.1);
             let d = h.dot(&(rot(&k, t) * p));
             match sp4(&h, &k, &p, d) {
-                Sp4::Two(a, b) => {
-                    for s in [a, b] {
-                        assert!((h.dot(&(rot(&k, s) * p)) - d).abs() < 1e-9);
+                Sp4::Two([a, b], _) => {
+                    for r in [a, b] {
+                        assert!((h.dot(&(rot(&k, r.t) * p)) - d).abs() < 1e-9);
+                        assert!((r.c - r.t.cos()).abs() < 1e-12, "{r:?}");
+                        assert!((r.s - r.t.sin()).abs() < 1e-12, "{r:?}");
                     }
-                    assert!(wrap(a - t).abs() < 1e-6 || wrap(b - t).abs() < 1e-6);
+                    assert!(wrap(a.t - t).abs() < 1e-6 || wrap(b.t - t).abs() < 1e-6);
                 }
                 other => panic!("expected two solutions, got {other:?}"),
             }
@@ -143,8 +212,11 @@ mod tests {
         for _ in 0..1000 {
             let k = unit(&mut rng);
             let t = rng.random_range(-7.0..7.0);
-            let reference = Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(k), t);
+            let reference =
+                nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(k), t);
             assert!((rot(&k, t).matrix() - reference.matrix()).amax() < 1e-14);
+            let p = unit(&mut rng);
+            assert!((rotate(&k, t.cos(), t.sin(), &p) - reference * p).amax() < 1e-14);
         }
     }
 

@@ -18,15 +18,16 @@
 //! the branch nearest the seed ([`Branches::NearestToSeed`], at most 8 solutions) or every one
 //! ([`Branches::All`]).
 
-use std::f64::consts::TAU;
+use std::f64::consts::{PI, TAU};
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3, Vector6};
 
 use crate::chain::{Chain, Motion};
-use crate::ik_solver::{check_target, seed_or_middle, IkError, IkSolver, IkTolerances, Solutions};
+use crate::ik_solver::{check_target, IkError, IkSolver, IkTolerances, Solutions};
 use crate::numeric_ik::{descend, NumericIkSettings};
 use crate::pose::pose_error;
-use crate::subproblems::{rot, sp1, sp4, wrap, Sp4};
+use crate::robot::JointLimits;
+use crate::subproblems::{rot_cs, rotate, sp1, sp1_root, sp4, sp4_phase, wrap, Root, Sp4};
 
 /// How far from parallel, intersecting, etc. the URDF may be and still count as UR structure
 /// (radians for directions, metres for the axis 5/6 intersection).
@@ -42,6 +43,33 @@ pub enum Branches {
     All,
 }
 
+/// The fixed part of a subproblem 4 whose `h`, `k` and `p` depend on the arm only:
+/// `h . rot(k, t) p = d` is `r cos(t - phi) + c = d`. `None` when degenerate (`r` = 0).
+#[derive(Debug, Clone, Copy)]
+struct Phase {
+    phi: f64,
+    c_phi: f64,
+    s_phi: f64,
+    r: f64,
+    c: f64,
+}
+
+impl Phase {
+    /// The same coefficients [`sp4`] computes, once.
+    fn of(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>) -> Option<Phase> {
+        let kp = k.dot(p);
+        let (a, b, c) = (h.dot(&(p - k * kp)), h.dot(&k.cross(p)), h.dot(k) * kp);
+        let r = (a * a + b * b).sqrt();
+        (r >= 1e-12).then(|| Phase {
+            phi: libm::atan2(b, a),
+            c_phi: a / r,
+            s_phi: b / r,
+            r,
+            c,
+        })
+    }
+}
+
 /// Closed-form solver for UR-structured chains. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct UrIk {
@@ -51,17 +79,31 @@ pub struct UrIk {
     h: [Vector3<f64>; 6],
     p1: Vector3<f64>,
     p12: Vector3<f64>,
-    p23: Vector3<f64>,
-    p34: Vector3<f64>,
     p45: Vector3<f64>,
     /// From the axis 5/6 intersection to the TCP, at zero configuration (base frame).
     p6t: Vector3<f64>,
-    /// TCP orientation at the zero configuration (base frame).
-    r6t: Matrix3<f64>,
+    /// Transpose of the TCP orientation at the zero configuration (base frame).
+    r6t_t: Matrix3<f64>,
+    /// Inverse of the chain's base pose (goals arrive in the world frame).
+    base_inverse: Isometry3<f64>,
     /// `h2 . (c56 - p1)`: the offset along the parallel axes.
     d1: f64,
     /// A unit vector perpendicular to h2, to read the q2 + q3 + q4 rotation from.
     x_perp: Vector3<f64>,
+    /// `p23` and `p34` projected on the plane of the parallel axes, their squared lengths, and
+    /// the elbow subproblem `ap . rot(h2, q3) bp = d` reduced to `cos(q3 - phi) = cos_alpha`:
+    /// all fixed by the arm, so each goal needs one acos for both elbow roots.
+    ap: Vector3<f64>,
+    bp: Vector3<f64>,
+    ap2: f64,
+    bp2: f64,
+    elbow: Option<Phase>,
+    /// The same for wrist 2: `h2 . rot(h5, q5) h6 = d` (one acos for both wrist roots).
+    wrist: Option<Phase>,
+    /// The default seed (middle of the joint ranges, 0 for unbounded joints) and the limits.
+    middle: [f64; 6],
+    lower: [f64; 6],
+    upper: [f64; 6],
     /// Largest closed-form residual (metres plus radians) seen in the construction self-check.
     model_residual: f64,
     /// Refine roots with Newton steps on the full model (set when the URDF deviates from the
@@ -131,18 +173,40 @@ impl UrIk {
         }
         let c56 = 0.5 * (c5 + c6);
         let x_perp = (h[0] - h2 * h2.dot(&h[0])).normalize();
+        let perp = |v: Vector3<f64>| v - h2 * h2.dot(&v);
+        let (p23, p34) = (p[2] - p[1], p[3] - p[2]);
+        let (ap, bp) = (perp(p23), perp(p34));
+        let joints = chain.joints();
+        let limits = |f: fn(&JointLimits) -> f64| std::array::from_fn(|i| f(&joints[i].limits));
+        let middle = std::array::from_fn(|i| {
+            let l = &joints[i].limits;
+            let m = 0.5 * (l.lower + l.upper);
+            if m.is_finite() {
+                m
+            } else {
+                0.0
+            }
+        });
         let mut solver = UrIk {
             tolerances,
             h,
             p1: p[0],
             p12: p[1] - p[0],
-            p23: p[2] - p[1],
-            p34: p[3] - p[2],
             p45: c56 - p[3],
             p6t: home.translation.vector - c56,
-            r6t: home.rotation.to_rotation_matrix().into_inner(),
+            r6t_t: home.rotation.to_rotation_matrix().into_inner().transpose(),
+            base_inverse: chain.base_pose().inverse(),
             d1: h2.dot(&(c56 - p[0])),
             x_perp,
+            ap,
+            bp,
+            ap2: ap.norm_squared(),
+            bp2: bp.norm_squared(),
+            elbow: Phase::of(&ap, &h2, &bp),
+            wrist: Phase::of(&h2, &h[4], &h[5]),
+            middle,
+            lower: limits(|l| l.lower),
+            upper: limits(|l| l.upper),
             model_residual: 0.0,
             polish: false,
             branches: Branches::NearestToSeed,
@@ -191,60 +255,102 @@ impl UrIk {
     /// The closed-form roots for `target` (world frame), each joint in (-pi, pi], no limits
     /// applied. Returns how many roots hit a singular subproblem (an arbitrary choice was made).
     pub fn roots(&self, target: &Isometry3<f64>, out: &mut Vec<[f64; 6]>) -> usize {
+        let mut roots = [[0.0; 6]; 8];
+        let (n, singular) = self.roots_into(target, &mut roots);
+        out.extend_from_slice(&roots[..n]);
+        singular
+    }
+
+    /// [`UrIk::roots`] into a fixed array: (number of roots, number of singular choices).
+    ///
+    /// Every angle travels with its cosine and sine: subproblem 4 gives both from one atan2 and
+    /// one acos (the elbow's phase is fixed by the arm, so one acos there), rotations are
+    /// applied to vectors by Rodrigues' formula without trigonometry, and each output angle
+    /// costs at most one atan2.
+    fn roots_into(&self, target: &Isometry3<f64>, out: &mut [[f64; 6]; 8]) -> (usize, usize) {
         let h = &self.h;
-        let tb = self.chain.base_pose().inverse() * target;
-        let r06 = tb.rotation.to_rotation_matrix().into_inner() * self.r6t.transpose();
+        let k = &h[1];
+        let tb = self.base_inverse * target;
+        let r06 = tb.rotation.to_rotation_matrix().into_inner() * self.r6t_t;
         let p05 = tb.translation.vector - r06 * self.p6t;
         let x = p05 - self.p1;
-        let mut singular = 0;
-        let Sp4::Two(a, b) = sp4(&h[1], &h[0], &x, self.d1) else {
-            return 0;
+        let (mut n, mut singular) = (0, 0);
+        let Sp4::Two(t1s, n1) = sp4(k, &h[0], &x, self.d1) else {
+            return (0, 0);
         };
-        for t1 in dedup2(a, b) {
-            let q1 = -t1;
-            let r01 = rot(&h[0], q1);
-            let w = r01.transpose().into_inner() * r06;
-            let Sp4::Two(a, b) = sp4(&h[1], &h[4], &h[5], h[1].dot(&(w * h[5]))) else {
+        let (Some(elbow), Some(wrist)) = (self.elbow, self.wrist) else {
+            return (0, 0);
+        };
+        for t1 in &t1s[..n1] {
+            // q1 = -t1; R_01^T = rot(h1, t1).
+            let q1 = -t1.t;
+            let r01t = rot_cs(&h[0], t1.c, t1.s);
+            let w = r01t * r06;
+            let Sp4::Two(q5s, n5) = sp4_phase(
+                wrist.phi,
+                wrist.c_phi,
+                wrist.s_phi,
+                (k.dot(&(w * h[5])) - wrist.c) / wrist.r,
+            ) else {
                 continue;
             };
-            let x1 = r01.transpose() * x;
-            let target_v = w.transpose() * h[1];
-            for q5 in dedup2(a, b) {
-                let r45 = rot(&h[4], q5);
-                let v = r45.transpose() * h[1];
-                let q6 = match sp1(&h[5], &v, &target_v) {
-                    Some(t) => -t,
+            let x1 = r01t * x;
+            let target_v = w.transpose() * k;
+            for q5 in &q5s[..n5] {
+                // R_45^T h2 = rot(h5, -q5) h2.
+                let v = rotate(&h[4], q5.c, -q5.s, k);
+                let q6 = match sp1_root(&h[5], &v, &target_v) {
+                    Some(t) => Root {
+                        t: -t.t,
+                        c: t.c,
+                        s: -t.s,
+                    },
                     None => {
                         singular += 1;
-                        0.0
+                        Root {
+                            t: 0.0,
+                            c: 1.0,
+                            s: 0.0,
+                        }
                     }
                 };
-                let r56 = rot(&h[5], q6);
-                let r14 = w * r56.transpose().into_inner() * r45.transpose().into_inner();
-                let q234 = sp1(&h[1], &self.x_perp, &(r14 * self.x_perp)).unwrap_or(0.0);
-                let delta = x1 - self.p12 - r14 * self.p45;
-                let k = &h[1];
-                let perp = |v: &Vector3<f64>| v - k * k.dot(v);
-                let (ap, bp, dp) = (perp(&self.p23), perp(&self.p34), perp(&delta));
-                let d = 0.5 * (dp.norm_squared() - ap.norm_squared() - bp.norm_squared());
-                let Sp4::Two(a, b) = sp4(&ap, k, &bp, d) else {
+                // R_14 y = W R_56^T R_45^T y.
+                let to_14 = |y: &Vector3<f64>| {
+                    w * rotate(&h[5], q6.c, -q6.s, &rotate(&h[4], q5.c, -q5.s, y))
+                };
+                let q234 = sp1(k, &self.x_perp, &to_14(&self.x_perp)).unwrap_or(0.0);
+                let delta = x1 - self.p12 - to_14(&self.p45);
+                let dp = delta - k * k.dot(&delta);
+                let d = 0.5 * (dp.norm_squared() - self.ap2 - self.bp2);
+                let Sp4::Two(q3s, n3) =
+                    sp4_phase(elbow.phi, elbow.c_phi, elbow.s_phi, (d - elbow.c) / elbow.r)
+                else {
                     continue;
                 };
-                for q3 in dedup2(a, b) {
-                    let u = self.p23 + rot(k, q3) * self.p34;
-                    let q2 = match sp1(k, &u, &delta) {
+                for q3 in &q3s[..n3] {
+                    // The projection of p23 + rot(h2, q3) p34 on the plane of the parallel axes.
+                    let up = self.ap + rotate(k, q3.c, q3.s, &self.bp);
+                    let q2 = match sp1(k, &up, &dp) {
                         Some(t) => t,
                         None => {
                             singular += 1;
                             0.0
                         }
                     };
-                    let q4 = q234 - q2 - q3;
-                    out.push([wrap(q1), wrap(q2), wrap(q3), wrap(q4), wrap(q5), wrap(q6)]);
+                    let q4 = q234 - q2 - q3.t;
+                    out[n] = [
+                        wrap(q1),
+                        wrap(q2),
+                        wrap(q3.t),
+                        wrap(q4),
+                        wrap(q5.t),
+                        wrap(q6.t),
+                    ];
+                    n += 1;
                 }
             }
         }
-        singular
+        (n, singular)
     }
 
     /// Newton steps on the full model from `q` towards `target`.
@@ -273,11 +379,6 @@ pub(crate) fn pose_residual(pose: &Isometry3<f64>, target: &Isometry3<f64>) -> V
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
 
-fn dedup2(a: f64, b: f64) -> impl Iterator<Item = f64> {
-    let same = wrap(a - b).abs() < 1e-12;
-    std::iter::once(a).chain((!same).then_some(b))
-}
-
 /// Closest points of the lines `p + s u` and `q + t v` (unit, non-parallel directions).
 fn closest_points(
     p: &Vector3<f64>,
@@ -299,14 +400,35 @@ impl IkSolver for UrIk {
     }
 
     fn solve(&self, target: &Isometry3<f64>, seed: Option<&[f64]>) -> Result<Solutions, IkError> {
+        let mut out = Solutions::with_capacity(6, 8);
+        self.solve_into(target, seed, &mut out)?;
+        Ok(out)
+    }
+
+    /// Allocation-free for [`Branches::NearestToSeed`] once `out` has room for 8 solutions.
+    fn solve_into(
+        &self,
+        target: &Isometry3<f64>,
+        seed: Option<&[f64]>,
+        out: &mut Solutions,
+    ) -> Result<(), IkError> {
+        out.reset(6);
         check_target(target)?;
-        let seed = seed_or_middle(&self.chain, seed)?;
-        let mut roots = Vec::with_capacity(8);
-        self.roots(target, &mut roots);
+        let seed: [f64; 6] = match seed {
+            Some(s) => {
+                self.chain
+                    .validate_finite(s)
+                    .map_err(IkError::InvalidSeed)?;
+                std::array::from_fn(|i| s[i])
+            }
+            None => self.middle,
+        };
+        let mut roots = [[0.0; 6]; 8];
+        let (n, _) = self.roots_into(target, &mut roots);
         // Roots that coincide (a double root of a subproblem) are kept once; the 2 pi branches of
         // distinct roots are then distinct, so they need no further comparison.
         let mut kept = 0;
-        for i in 0..roots.len() {
+        for i in 0..n {
             // Roots lie in (-pi, pi], so equal angles differ by about 0 or 2 pi.
             let same = |a: &[f64; 6], b: &[f64; 6]| {
                 a.iter().zip(b).all(|(x, y)| {
@@ -319,14 +441,12 @@ impl IkSolver for UrIk {
                 kept += 1;
             }
         }
-        roots.truncate(kept);
-        let mut out = Solutions::with_capacity(6, 8);
         // Nearest-branch solutions with their squared distance from the seed, sorted below
         // (at most 8: the roots are de-duplicated).
-        let mut nearest: Vec<(f64, [f64; 6])> = Vec::with_capacity(8);
+        let mut nearest = [(0.0, [0.0; 6]); 8];
+        let mut n_nearest = 0;
         let (mut best_p, mut best_r) = (f64::INFINITY, f64::INFINITY);
-        let joints = self.chain.joints();
-        for root in &mut roots {
+        for root in &mut roots[..kept] {
             if self.polish {
                 self.refine(root, target);
                 let (dp, dr) = pose_error(&self.chain.tcp_pose(root), target);
@@ -343,12 +463,26 @@ impl IkSolver for UrIk {
                 // the seed.
                 let mut ok = true;
                 for i in 0..6 {
-                    let l = &joints[i].limits;
+                    let (r, s) = (root[i], seed[i]);
+                    // The nearest of the three, taken when within the limits (the usual case)...
+                    let e = s - r;
+                    let v = if e > PI {
+                        r + TAU
+                    } else if e < -PI {
+                        r - TAU
+                    } else {
+                        r
+                    };
+                    if v >= self.lower[i] && v <= self.upper[i] {
+                        q[i] = v;
+                        continue;
+                    }
+                    // ...else the nearest of those within.
                     let (mut best, mut gap) = (f64::NAN, f64::INFINITY);
                     for k in [-TAU, 0.0, TAU] {
-                        let v = root[i] + k;
-                        let d = (v - seed[i]).abs();
-                        if v >= l.lower && v <= l.upper && d < gap {
+                        let v = r + k;
+                        let d = (v - s).abs();
+                        if v >= self.lower[i] && v <= self.upper[i] && d < gap {
                             (best, gap) = (v, d);
                         }
                     }
@@ -361,7 +495,14 @@ impl IkSolver for UrIk {
                         .zip(&seed)
                         .map(|(a, b)| (a - b) * (a - b))
                         .sum::<f64>();
-                    nearest.push((d, q));
+                    // Insertion into the sorted prefix (stable: ties keep root order).
+                    let mut j = n_nearest;
+                    while j > 0 && nearest[j - 1].0 > d {
+                        nearest[j] = nearest[j - 1];
+                        j -= 1;
+                    }
+                    nearest[j] = (d, q);
+                    n_nearest += 1;
                 }
                 continue;
             }
@@ -369,10 +510,9 @@ impl IkSolver for UrIk {
             let mut branches: [[f64; 3]; 6] = [[0.0; 3]; 6];
             let mut counts = [0usize; 6];
             for i in 0..6 {
-                let l = &joints[i].limits;
                 for k in [-1.0, 0.0, 1.0] {
                     let v = root[i] + k * TAU;
-                    if v >= l.lower && v <= l.upper {
+                    if v >= self.lower[i] && v <= self.upper[i] {
                         branches[i][counts[i]] = v;
                         counts[i] += 1;
                     }
@@ -390,11 +530,8 @@ impl IkSolver for UrIk {
                 out.push(&q);
             }
         }
-        if !nearest.is_empty() {
-            nearest.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            for (_, q) in &nearest {
-                out.push(q);
-            }
+        for (_, q) in &nearest[..n_nearest] {
+            out.push(q);
         }
         if out.is_empty() {
             // No root within the limits: the best residual a limit-respecting descent from the
@@ -416,6 +553,6 @@ impl IkSolver for UrIk {
         if self.branches == Branches::All {
             out.sort_by_distance(&seed);
         }
-        Ok(out)
+        Ok(())
     }
 }
