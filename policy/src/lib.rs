@@ -3,5 +3,6 @@
 //! runs.
 
 pub mod environment;
+pub mod memory;
 
 pub use environment::{Environment, Outcome, Step};
