@@ -6,6 +6,7 @@ use nalgebra::{
 
 use crate::error::{JointsError, ModelError};
 use crate::robot::{Geometry, JointKind, JointLimits, RobotModel};
+use crate::sincos::sin_cos;
 
 /// How an actuated joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,6 +32,11 @@ pub struct ChainJoint {
     /// `origin.rotation * (0, axis)` as a quaternion: a revolute joint's rotated frame is
     /// `cos(q/2) origin.rotation + sin(q/2) axis_quat`, which saves a quaternion product.
     axis_quat: Quaternion<f64>,
+    /// Whether `origin` has a translation (FK skips rotating a zero vector).
+    shifts: bool,
+    /// Whether `axis` is the unit z axis (the URDF default, and every joint of the shipped
+    /// arms): its world direction is then a column of the frame's rotation.
+    axis_is_z: bool,
 }
 
 /// A link of the chain's rigid-body model: a link of the base-to-tip path, or a link attached to
@@ -44,6 +50,8 @@ pub struct ChainLink {
     pub offset: Isometry3<f64>,
     /// Which shortcut FK may take for `offset`.
     offset_kind: OffsetKind,
+    /// The link's world pose when it moves with the base (frame 0): fixed by the base pose.
+    fixed_pose: Isometry3<f64>,
     pub collision: Vec<Geometry>,
     pub visual: Vec<Geometry>,
 }
@@ -55,6 +63,8 @@ enum OffsetKind {
     Identity,
     Rotation,
     General,
+    /// A link of frame 0: its world pose does not depend on the joints.
+    Fixed,
 }
 
 impl OffsetKind {
@@ -90,6 +100,8 @@ pub struct Chain {
     tcp_kind: OffsetKind,
     /// `links[tip_link].offset * tcp`, applied to the tip's frame.
     pub(crate) tcp_in_frame: Isometry3<f64>,
+    /// Whether the TCP offset is the identity: the TCP's pose is then the tip link's.
+    tcp_is_tip: bool,
 }
 
 /// Every frame of a chain at one configuration, in the world frame.
@@ -153,17 +165,14 @@ impl RobotModel {
                     } else {
                         Motion::Rotation
                     };
-                    let axis_quat = origin.rotation.into_inner()
-                        * Quaternion::from_imag(joint.axis.into_inner());
-                    joints.push(ChainJoint {
-                        name: joint.name.clone(),
-                        kind: joint.kind,
+                    joints.push(ChainJoint::new(
+                        joint.name.clone(),
+                        joint.kind,
                         motion,
-                        axis: joint.axis,
+                        joint.axis,
                         origin,
-                        limits: joint.limits,
-                        axis_quat,
-                    });
+                        joint.limits,
+                    ));
                     pending = Isometry3::identity();
                     placed[child] = Some((joints.len(), pending));
                 }
@@ -209,7 +218,12 @@ impl RobotModel {
                     name: l.name.clone(),
                     frame,
                     offset,
-                    offset_kind: OffsetKind::of(&offset),
+                    offset_kind: if frame == 0 {
+                        OffsetKind::Fixed
+                    } else {
+                        OffsetKind::of(&offset)
+                    },
+                    fixed_pose: offset,
                     collision: l.collision.clone(),
                     visual: l.visual.clone(),
                 });
@@ -226,6 +240,7 @@ impl RobotModel {
             base_pose: Isometry3::identity(),
             first_in_world: None,
             tcp_kind: OffsetKind::of(&tcp_in_frame),
+            tcp_is_tip: true,
             tcp_in_frame,
         }
         .with_base_pose(Isometry3::identity()))
@@ -238,6 +253,7 @@ impl Chain {
         self.tcp = tcp;
         self.tcp_in_frame = self.links[self.tip_link].offset * tcp;
         self.tcp_kind = OffsetKind::of(&self.tcp_in_frame);
+        self.tcp_is_tip = tcp == Isometry3::identity();
         self
     }
 
@@ -245,14 +261,18 @@ impl Chain {
     pub fn with_base_pose(mut self, base_pose: Isometry3<f64>) -> Self {
         self.base_pose = base_pose;
         self.first_in_world = self.joints.first().map(|j| {
-            let origin = base_pose * j.origin;
-            ChainJoint {
-                origin,
-                axis_quat: origin.rotation.into_inner()
-                    * Quaternion::from_imag(j.axis.into_inner()),
-                ..j.clone()
-            }
+            ChainJoint::new(
+                j.name.clone(),
+                j.kind,
+                j.motion,
+                j.axis,
+                base_pose * j.origin,
+                j.limits,
+            )
         });
+        for link in self.links.iter_mut().filter(|l| l.frame == 0) {
+            link.fixed_pose = base_pose * link.offset;
+        }
         self
     }
 
@@ -354,15 +374,21 @@ impl Chain {
                     Isometry3::from_parts(frame.translation, frame.rotation * link.offset.rotation)
                 }
                 OffsetKind::General => frame * link.offset,
+                OffsetKind::Fixed => link.fixed_pose,
             };
         }
-        let tip = &out.joints[self.links[self.tip_link].frame];
+        if self.tcp_is_tip {
+            out.tcp = out.links[self.tip_link];
+            return;
+        }
+        let tip_frame = self.links[self.tip_link].frame;
+        let tip = &out.joints[tip_frame];
         out.tcp = match self.tcp_kind {
             OffsetKind::Identity => *tip,
             OffsetKind::Rotation => {
                 Isometry3::from_parts(tip.translation, tip.rotation * self.tcp_in_frame.rotation)
             }
-            OffsetKind::General => tip * self.tcp_in_frame,
+            OffsetKind::Fixed | OffsetKind::General => tip * self.tcp_in_frame,
         };
     }
 
@@ -384,8 +410,7 @@ impl Chain {
         };
         out[1] = first.local_pose(q[0]);
         for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate().skip(1) {
-            let local = j.local_pose(qi);
-            out[i + 1] = out[i] * local;
+            out[i + 1] = j.pose_after(&out[i], qi);
         }
     }
 
@@ -401,7 +426,7 @@ impl Chain {
             None => self.base_pose,
         };
         for (j, &qi) in self.joints.iter().zip(q).skip(1) {
-            t *= j.local_pose(qi);
+            t = j.pose_after(&t, qi);
         }
         t * self.tcp_in_frame
     }
@@ -451,7 +476,17 @@ impl Chain {
         jac.fill(0.0);
         for (i, j) in self.joints.iter().enumerate().take(frame) {
             let f = &frames[i + 1];
-            let axis = f.rotation * j.axis.into_inner();
+            let axis = if j.axis_is_z {
+                // The rotation's third column.
+                let (w, x, y, z) = (f.rotation.w, f.rotation.i, f.rotation.j, f.rotation.k);
+                Vector3::new(
+                    2.0 * (x * z + w * y),
+                    2.0 * (y * z - w * x),
+                    1.0 - 2.0 * (x * x + y * y),
+                )
+            } else {
+                f.rotation * j.axis.into_inner()
+            };
             match j.motion {
                 Motion::Rotation => {
                     let lin = axis.cross(&(point.coords - f.translation.vector));
@@ -467,14 +502,50 @@ impl Chain {
 }
 
 impl ChainJoint {
+    fn new(
+        name: String,
+        kind: JointKind,
+        motion: Motion,
+        axis: Unit<Vector3<f64>>,
+        origin: Isometry3<f64>,
+        limits: JointLimits,
+    ) -> Self {
+        ChainJoint {
+            name,
+            kind,
+            motion,
+            axis,
+            origin,
+            limits,
+            axis_quat: origin.rotation.into_inner() * Quaternion::from_imag(axis.into_inner()),
+            shifts: origin.translation.vector != Vector3::zeros(),
+            axis_is_z: axis.into_inner() == Vector3::z(),
+        }
+    }
+
+    /// `parent * self.local_pose(q)`, without rotating a zero origin translation.
+    #[inline]
+    fn pose_after(&self, parent: &Isometry3<f64>, q: f64) -> Isometry3<f64> {
+        if self.motion == Motion::Rotation && !self.shifts {
+            let (s, c) = sin_cos(0.5 * q);
+            let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
+            Isometry3::from_parts(
+                parent.translation,
+                parent.rotation * UnitQuaternion::new_unchecked(rot),
+            )
+        } else {
+            parent * self.local_pose(q)
+        }
+    }
+
     /// Pose of this joint's frame after motion `q`, in the previous frame.
     #[inline]
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                // std's sin_cos reaches glibc's sin and cos, which pick FMA code paths at run
-                // time: faster here than libm's portable sincos (measured: 120 vs 137 ns per FK).
-                let (s, c) = (0.5 * q).sin_cos();
+                // A short sin_cos for small angles (see `sincos.rs`): std's reaches glibc's
+                // general sincos, a third of an FK call.
+                let (s, c) = sin_cos(0.5 * q);
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }
