@@ -2,6 +2,7 @@
 //! DDPG/TD3/SAC (on tch, behind the `train` feature) and the backend-free inference the planner
 //! runs.
 
+pub mod eds;
 pub mod environment;
 pub mod memory;
 

@@ -464,8 +464,8 @@ mod tests {
             action: vec![-x, x * 0.5],
             reward: x * 10.0,
             next_obs: vec![x + 1.0, x + 1.25, x + 1.5],
-            terminated: id % 3 == 0,
-            reached: id % 6 == 0,
+            terminated: id.is_multiple_of(3),
+            reached: id.is_multiple_of(6),
         }
     }
 
