@@ -4,6 +4,7 @@
 
 pub mod eds;
 pub mod environment;
+pub mod reward;
 pub mod memory;
 
 pub use environment::{Environment, Outcome, Step};
