@@ -41,27 +41,65 @@ pub(crate) fn rotate(k: &Vector3<f64>, c: f64, s: f64, p: &Vector3<f64>) -> Vect
     p * c + k.cross(p) * s + k * (k.dot(p) * (1.0 - c))
 }
 
+/// A fixed vector `p` about a fixed unit axis `k`, split so that rotating it by an angle with
+/// cosine `c` and sine `s` costs six multiplications: `along + c perp + s cross`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Spin {
+    along: Vector3<f64>,
+    perp: Vector3<f64>,
+    cross: Vector3<f64>,
+}
+
+impl Spin {
+    pub(crate) fn new(k: &Vector3<f64>, p: &Vector3<f64>) -> Self {
+        let along = k * k.dot(p);
+        Spin {
+            along,
+            perp: p - along,
+            cross: k.cross(p),
+        }
+    }
+
+    /// `rot(k, t) p` for the angle `t` with cosine `c` and sine `s`.
+    #[inline]
+    pub(crate) fn at(&self, c: f64, s: f64) -> Vector3<f64> {
+        self.along + self.perp * c + self.cross * s
+    }
+}
+
 /// Subproblem 1: the angle `t` with `rot(k, t) p = q` (least squares when the components of `p`
 /// and `q` along `k` differ). `None` when `p` or `q` lies on the axis (any angle fits).
-#[inline]
+#[cfg(test)]
 pub(crate) fn sp1(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Option<f64> {
-    let pp = p - k * k.dot(p);
-    let qp = q - k * k.dot(q);
+    sp1_perp(k, &(p - k * k.dot(p)), &(q - k * k.dot(q)))
+}
+
+/// [`sp1`] for `pp` and `qp` already perpendicular to `k`.
+#[inline]
+pub(crate) fn sp1_perp(k: &Vector3<f64>, pp: &Vector3<f64>, qp: &Vector3<f64>) -> Option<f64> {
     if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
         return None;
     }
-    Some(libm::atan2(k.dot(&pp.cross(&qp)), pp.dot(&qp)))
+    Some(libm::atan2(k.dot(&pp.cross(qp)), pp.dot(qp)))
 }
 
 /// [`sp1`] with the cosine and sine of the angle as well.
-#[inline]
+#[cfg(test)]
 pub(crate) fn sp1_root(k: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>) -> Option<Root> {
-    let pp = p - k * k.dot(p);
-    let qp = q - k * k.dot(q);
+    sp1_root_perp(k, &(p - k * k.dot(p)), &(q - k * k.dot(q)))
+}
+
+/// [`sp1_perp`] with the cosine and sine of the angle as well.
+#[inline]
+pub(crate) fn sp1_root_perp(
+    k: &Vector3<f64>,
+    pp: &Vector3<f64>,
+    qp: &Vector3<f64>,
+) -> Option<Root> {
     if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
         return None;
     }
-    let (y, x) = (k.dot(&pp.cross(&qp)), pp.dot(&qp));
+    let (y, x) = (k.dot(&pp.cross(qp)), pp.dot(qp));
     let r = (x * x + y * y).sqrt();
     Some(Root {
         t: libm::atan2(y, x),
@@ -217,6 +255,7 @@ mod tests {
             assert!((rot(&k, t).matrix() - reference.matrix()).amax() < 1e-14);
             let p = unit(&mut rng);
             assert!((rotate(&k, t.cos(), t.sin(), &p) - reference * p).amax() < 1e-14);
+            assert!((Spin::new(&k, &p).at(t.cos(), t.sin()) - reference * p).amax() < 1e-14);
         }
     }
 

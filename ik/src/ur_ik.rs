@@ -27,7 +27,9 @@ use crate::ik_solver::{check_target, IkError, IkSolver, IkTolerances, Solutions}
 use crate::numeric_ik::{descend, NumericIkSettings};
 use crate::pose::pose_error;
 use crate::robot::JointLimits;
-use crate::subproblems::{rot_cs, rotate, sp1, sp1_root, sp4, sp4_phase, wrap, Root, Sp4};
+use crate::subproblems::{
+    rot_cs, rotate, sp1_perp, sp1_root_perp, sp4, sp4_phase, wrap, Root, Sp4, Spin,
+};
 
 /// How far from parallel, intersecting, etc. the URDF may be and still count as UR structure
 /// (radians for directions, metres for the axis 5/6 intersection).
@@ -79,7 +81,6 @@ pub struct UrIk {
     h: [Vector3<f64>; 6],
     p1: Vector3<f64>,
     p12: Vector3<f64>,
-    p45: Vector3<f64>,
     /// From the axis 5/6 intersection to the TCP, at zero configuration (base frame).
     p6t: Vector3<f64>,
     /// Transpose of the TCP orientation at the zero configuration (base frame).
@@ -94,7 +95,12 @@ pub struct UrIk {
     /// the elbow subproblem `ap . rot(h2, q3) bp = d` reduced to `cos(q3 - phi) = cos_alpha`:
     /// all fixed by the arm, so each goal needs one acos for both elbow roots.
     ap: Vector3<f64>,
-    bp: Vector3<f64>,
+    /// `bp` about h2 (the elbow), and h2, `x_perp` and `p45` about h5 (wrist 2), for rotations
+    /// by known cosines and sines.
+    bp_about_h2: Spin,
+    h2_about_h5: Spin,
+    x_perp_about_h5: Spin,
+    p45_about_h5: Spin,
     ap2: f64,
     bp2: f64,
     elbow: Option<Phase>,
@@ -192,14 +198,16 @@ impl UrIk {
             h,
             p1: p[0],
             p12: p[1] - p[0],
-            p45: c56 - p[3],
             p6t: home.translation.vector - c56,
             r6t_t: home.rotation.to_rotation_matrix().into_inner().transpose(),
             base_inverse: chain.base_pose().inverse(),
             d1: h2.dot(&(c56 - p[0])),
             x_perp,
             ap,
-            bp,
+            bp_about_h2: Spin::new(&h2, &bp),
+            h2_about_h5: Spin::new(&h[4], &h2),
+            x_perp_about_h5: Spin::new(&h[4], &x_perp),
+            p45_about_h5: Spin::new(&h[4], &(c56 - p[3])),
             ap2: ap.norm_squared(),
             bp2: bp.norm_squared(),
             elbow: Phase::of(&ap, &h2, &bp),
@@ -283,23 +291,26 @@ impl UrIk {
         };
         for t1 in &t1s[..n1] {
             // q1 = -t1; R_01^T = rot(h1, t1).
-            let q1 = -t1.t;
+            let q1 = wrap(-t1.t);
             let r01t = rot_cs(&h[0], t1.c, t1.s);
             let w = r01t * r06;
+            // W^T h2, so that h2 . W h6 = h6 . W^T h2.
+            let target_v = w.transpose() * k;
             let Sp4::Two(q5s, n5) = sp4_phase(
                 wrist.phi,
                 wrist.c_phi,
                 wrist.s_phi,
-                (k.dot(&(w * h[5])) - wrist.c) / wrist.r,
+                (h[5].dot(&target_v) - wrist.c) / wrist.r,
             ) else {
                 continue;
             };
             let x1 = r01t * x;
-            let target_v = w.transpose() * k;
+            let h6 = &h[5];
+            let target_vp = target_v - h6 * h6.dot(&target_v);
             for q5 in &q5s[..n5] {
                 // R_45^T h2 = rot(h5, -q5) h2.
-                let v = rotate(&h[4], q5.c, -q5.s, k);
-                let q6 = match sp1_root(&h[5], &v, &target_v) {
+                let v = self.h2_about_h5.at(q5.c, -q5.s);
+                let q6 = match sp1_root_perp(h6, &(v - h6 * h6.dot(&v)), &target_vp) {
                     Some(t) => Root {
                         t: -t.t,
                         c: t.c,
@@ -314,12 +325,12 @@ impl UrIk {
                         }
                     }
                 };
+                let (q5_out, q6_out) = (wrap(q5.t), wrap(q6.t));
                 // R_14 y = W R_56^T R_45^T y.
-                let to_14 = |y: &Vector3<f64>| {
-                    w * rotate(&h[5], q6.c, -q6.s, &rotate(&h[4], q5.c, -q5.s, y))
-                };
-                let q234 = sp1(k, &self.x_perp, &to_14(&self.x_perp)).unwrap_or(0.0);
-                let delta = x1 - self.p12 - to_14(&self.p45);
+                let to_14 = |y: &Spin| w * rotate(&h[5], q6.c, -q6.s, &y.at(q5.c, -q5.s));
+                let x14 = to_14(&self.x_perp_about_h5);
+                let q234 = sp1_perp(k, &self.x_perp, &(x14 - k * k.dot(&x14))).unwrap_or(0.0);
+                let delta = x1 - self.p12 - to_14(&self.p45_about_h5);
                 let dp = delta - k * k.dot(&delta);
                 let d = 0.5 * (dp.norm_squared() - self.ap2 - self.bp2);
                 let Sp4::Two(q3s, n3) =
@@ -329,8 +340,8 @@ impl UrIk {
                 };
                 for q3 in &q3s[..n3] {
                     // The projection of p23 + rot(h2, q3) p34 on the plane of the parallel axes.
-                    let up = self.ap + rotate(k, q3.c, q3.s, &self.bp);
-                    let q2 = match sp1(k, &up, &dp) {
+                    let up = self.ap + self.bp_about_h2.at(q3.c, q3.s);
+                    let q2 = match sp1_perp(k, &up, &dp) {
                         Some(t) => t,
                         None => {
                             singular += 1;
@@ -338,14 +349,7 @@ impl UrIk {
                         }
                     };
                     let q4 = q234 - q2 - q3.t;
-                    out[n] = [
-                        wrap(q1),
-                        wrap(q2),
-                        wrap(q3.t),
-                        wrap(q4),
-                        wrap(q5.t),
-                        wrap(q6.t),
-                    ];
+                    out[n] = [q1, wrap(q2), wrap(q3.t), wrap(q4), q5_out, q6_out];
                     n += 1;
                 }
             }
