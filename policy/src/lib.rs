@@ -3,7 +3,9 @@
 //! runs.
 
 pub mod eds;
+pub mod env;
 pub mod environment;
+pub mod observation;
 pub mod reward;
 pub mod memory;
 
