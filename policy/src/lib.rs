@@ -2,10 +2,9 @@
 //! DDPG/TD3/SAC (on tch, behind the `train` feature) and the backend-free inference the planner
 //! runs.
 
+pub mod demos;
 pub mod eds;
-pub mod env;
 pub mod environment;
-pub mod observation;
 pub mod reward;
 pub mod memory;
 
