@@ -4,7 +4,9 @@
 
 pub mod demos;
 pub mod eds;
+pub mod env;
 pub mod environment;
+pub mod observation;
 pub mod reward;
 pub mod memory;
 
