@@ -1,0 +1,426 @@
+//! The client library: [`Client::plan`] sends a [`Request`] and waits (up to a timeout) for the
+//! streamed answer, reassembled into a [`Trajectory`]. The client opens the service itself, so
+//! it may start before the server; when no server is connected, or the server goes away before
+//! answering (a restart), it sends the request again until the timeout.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::port::client::Client as Port;
+use iceoryx2::prelude::{ipc, NodeBuilder};
+use serde_json::{json, Value};
+
+use crate::backoff::{Backoff, BackoffSettings};
+use crate::messages::{
+    read_str, Request, RequestKind, Response, Stats, Status, Timings, TrajectoryPoint, MAX_CHUNKS,
+    MAX_DOF, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+};
+use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
+
+type Svc = ipc::Service;
+
+/// Settings of a [`Client`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClientSettings {
+    /// Service name (default "prophet/plan").
+    pub service: String,
+    /// How long one call may take, resends included (default 10 s).
+    pub timeout: Duration,
+    /// Pause before resending when no server is connected (default 10 ms).
+    pub retry_interval: Duration,
+    /// How the client polls for the answer.
+    pub backoff: BackoffSettings,
+}
+
+impl Default for ClientSettings {
+    fn default() -> Self {
+        ClientSettings {
+            service: DEFAULT_SERVICE.to_string(),
+            timeout: Duration::from_secs(10),
+            retry_interval: Duration::from_millis(10),
+            backoff: BackoffSettings {
+                spin: Duration::from_micros(100),
+                ..Default::default()
+            },
+        }
+    }
+}
+
+impl ClientSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.timeout.is_zero() || self.retry_interval.is_zero() {
+            return Err("timeout and retry_interval must be positive".into());
+        }
+        self.backoff.validate()
+    }
+}
+
+/// Why a call did not return an answer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ClientError {
+    #[error("invalid client settings: {0}")]
+    Settings(String),
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+    #[error("cannot send request {id}: {message}")]
+    Send { id: u64, message: String },
+    #[error("no answer to request {id} within {after:?}{}", if *.server_seen { "" } else { " (no server connected)" })]
+    Timeout {
+        id: u64,
+        after: Duration,
+        server_seen: bool,
+    },
+    /// The server answered with an error status (the request was invalid, or no plan exists).
+    #[error("{}: {detail}", status.kind())]
+    Rejected { status: Status, detail: String },
+    #[error("malformed answer to request {id}: {message}")]
+    Protocol { id: u64, message: String },
+}
+
+impl ClientError {
+    /// A short machine-readable name (the status's kind for rejections).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ClientError::Settings(_) => "invalid_settings",
+            ClientError::Service(e) => e.kind(),
+            ClientError::Send { .. } => "send_failed",
+            ClientError::Timeout { .. } => "timeout",
+            ClientError::Rejected { status, .. } => status.kind(),
+            ClientError::Protocol { .. } => "protocol_error",
+        }
+    }
+
+    /// The exit code of `prophet client`: 1 no plan (and no answer), 2 bad input.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            ClientError::Rejected { status, .. } => status.exit_code(),
+            ClientError::Settings(_) => 2,
+            ClientError::Service(ServiceError::BadName { .. }) => 2,
+            _ => 1,
+        }
+    }
+}
+
+/// A whole answer: the first chunk's header fields and every chunk's points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    pub id: u64,
+    pub status: Status,
+    pub detail: String,
+    pub goal_index: Option<usize>,
+    pub candidates: u32,
+    pub waypoints: u32,
+    pub min_clearance: f64,
+    pub duration: f64,
+    pub timings: Timings,
+    pub stats: Stats,
+    pub source: String,
+    pub joint_names: Vec<String>,
+    pub dof: usize,
+    pub points: Vec<TrajectoryPoint>,
+}
+
+/// One point of a [`Trajectory`] (radians, rad/s, rad/s^2, seconds).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    pub positions: Vec<f64>,
+    pub velocities: Vec<f64>,
+    pub accelerations: Vec<f64>,
+    pub time_from_start: f64,
+}
+
+/// A certified, timed trajectory from the service.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub id: u64,
+    pub joint_names: Vec<String>,
+    pub points: Vec<Point>,
+    /// Index into the request's goals.
+    pub goal_index: usize,
+    pub source: String,
+    pub min_clearance: f64,
+    pub duration: f64,
+    pub timings: Timings,
+    pub candidates: u32,
+    pub waypoints: u32,
+}
+
+impl Trajectory {
+    fn from_reply(r: Reply) -> Trajectory {
+        let dof = r.dof;
+        Trajectory {
+            id: r.id,
+            joint_names: r.joint_names,
+            points: r
+                .points
+                .iter()
+                .map(|p| Point {
+                    positions: p.positions[..dof].to_vec(),
+                    velocities: p.velocities[..dof].to_vec(),
+                    accelerations: p.accelerations[..dof].to_vec(),
+                    time_from_start: p.time_from_start,
+                })
+                .collect(),
+            goal_index: r.goal_index.unwrap_or(0),
+            source: r.source,
+            min_clearance: r.min_clearance,
+            duration: r.duration,
+            timings: r.timings,
+            candidates: r.candidates,
+            waypoints: r.waypoints,
+        }
+    }
+
+    /// The trajectory file (`prophet.trajectory/1`) with the report `prophet plan` writes.
+    pub fn to_json(&self) -> Value {
+        let t = &self.timings;
+        json!({
+            "format": "prophet.trajectory/1",
+            "joint_names": self.joint_names,
+            "points": self.points.iter().map(|p| json!({
+                "positions": p.positions, "velocities": p.velocities,
+                "accelerations": p.accelerations, "time_from_start": p.time_from_start}))
+                .collect::<Vec<_>>(),
+            "goal_index": self.goal_index,
+            "report": {
+                "source": self.source,
+                "min_clearance": self.min_clearance,
+                "planning_time_us": t.total_us,
+                "stages": {"validate_us": t.validate_us, "ik_us": t.ik_us, "path_us": t.path_us,
+                           "certify_us": t.certify_us, "timing_us": t.timing_us},
+                "duration_s": self.duration,
+                "waypoints": self.waypoints,
+                "goal_candidates": self.candidates,
+                "server_us": t.server_us,
+                "request_id": self.id,
+            }
+        })
+    }
+}
+
+/// A connection to the planning service.
+pub struct Client {
+    settings: ClientSettings,
+    port: Port<Svc, Request, (), Response, ()>,
+    _service: PlanService<Svc>,
+    _node: Node<Svc>,
+}
+
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Client")
+            .field("service", &self.settings.service)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Client {
+    /// Opens (or creates) the service and a client port.
+    pub fn connect(settings: ClientSettings) -> Result<Client, ClientError> {
+        settings.validate().map_err(ClientError::Settings)?;
+        let node = NodeBuilder::new()
+            .create::<Svc>()
+            .map_err(|e| ServiceError::Node(format!("{e:?}")))?;
+        let service = open_or_create(&node, &settings.service)?;
+        let port = service
+            .client_builder()
+            .create()
+            .map_err(|e| ServiceError::Port {
+                port: "client",
+                name: settings.service.clone(),
+                message: format!("{e:?}"),
+            })?;
+        Ok(Client {
+            settings,
+            port,
+            _service: service,
+            _node: node,
+        })
+    }
+
+    pub fn settings(&self) -> &ClientSettings {
+        &self.settings
+    }
+
+    /// Plans: the certified trajectory, or why not ([`ClientError::Rejected`] carries the
+    /// status: invalid start or goals, no path, or a malformed request).
+    pub fn plan(&mut self, request: &Request) -> Result<Trajectory, ClientError> {
+        let reply = self.call(request)?;
+        if reply.status != Status::Ok {
+            return Err(ClientError::Rejected {
+                status: reply.status,
+                detail: reply.detail,
+            });
+        }
+        Ok(Trajectory::from_reply(reply))
+    }
+
+    /// Applies the request's obstacle updates to its scene (the request's kind is set to
+    /// [`RequestKind::Update`]).
+    pub fn update(&mut self, request: &Request) -> Result<(), ClientError> {
+        let mut r = *request;
+        r.kind = RequestKind::Update as u32;
+        let reply = self.call(&r)?;
+        match reply.status {
+            Status::Ok => Ok(()),
+            status => Err(ClientError::Rejected {
+                status,
+                detail: reply.detail,
+            }),
+        }
+    }
+
+    /// The server's statistics.
+    pub fn stats(&mut self, id: u64) -> Result<Stats, ClientError> {
+        let r = Request {
+            id,
+            kind: RequestKind::Stats as u32,
+            ..Default::default()
+        };
+        Ok(self.call(&r)?.stats)
+    }
+
+    /// Sends `request` as it is and returns the whole answer, whatever its status.
+    pub fn call(&mut self, request: &Request) -> Result<Reply, ClientError> {
+        let id = request.id;
+        let start = Instant::now();
+        let deadline = start + self.settings.timeout;
+        let mut server_seen = false;
+        loop {
+            let loaned = self.port.loan_uninit().map_err(|e| ClientError::Send {
+                id,
+                message: format!("{e:?}"),
+            })?;
+            let pending = loaned
+                .write_payload(*request)
+                .send()
+                .map_err(|e| ClientError::Send {
+                    id,
+                    message: format!("{e:?}"),
+                })?;
+            if pending.number_of_server_connections() > 0 {
+                server_seen = true;
+                let mut backoff = Backoff::new(self.settings.backoff);
+                let mut chunks: Vec<Option<Box<Response>>> = Vec::new();
+                let mut got = 0usize;
+                loop {
+                    let mut progressed = false;
+                    while let Some(resp) = pending.receive().map_err(|e| ClientError::Protocol {
+                        id,
+                        message: format!("receive: {e:?}"),
+                    })? {
+                        progressed = true;
+                        let r: &Response = resp.payload();
+                        check_chunk(id, r, &chunks)?;
+                        if chunks.is_empty() {
+                            chunks = vec![None; r.chunk_count as usize];
+                        }
+                        chunks[r.chunk_index as usize] = Some(Box::new(*r));
+                        got += 1;
+                        if got == chunks.len() {
+                            return assemble(id, chunks);
+                        }
+                    }
+                    if progressed {
+                        backoff.reset();
+                    } else if !pending.is_connected() && !pending.has_response() {
+                        // The server dropped the request without (a whole) answer: it went
+                        // away. Send again to whichever server is there.
+                        break;
+                    }
+                    if Instant::now() >= deadline {
+                        return Err(ClientError::Timeout {
+                            id,
+                            after: start.elapsed(),
+                            server_seen,
+                        });
+                    }
+                    backoff.wait();
+                }
+            }
+            drop(pending);
+            if Instant::now() + self.settings.retry_interval >= deadline {
+                return Err(ClientError::Timeout {
+                    id,
+                    after: start.elapsed(),
+                    server_seen,
+                });
+            }
+            std::thread::sleep(self.settings.retry_interval);
+        }
+    }
+}
+
+fn protocol(id: u64, message: impl Into<String>) -> ClientError {
+    ClientError::Protocol {
+        id,
+        message: message.into(),
+    }
+}
+
+fn check_chunk(id: u64, r: &Response, chunks: &[Option<Box<Response>>]) -> Result<(), ClientError> {
+    if r.version != PROTOCOL_VERSION {
+        return Err(protocol(id, format!("version {}", r.version)));
+    }
+    if r.id != id {
+        return Err(protocol(id, format!("answer carries id {}", r.id)));
+    }
+    let count = r.chunk_count as usize;
+    if count == 0 || count > MAX_CHUNKS || r.chunk_index as usize >= count {
+        return Err(protocol(
+            id,
+            format!("chunk {} of {}", r.chunk_index, count),
+        ));
+    }
+    if !chunks.is_empty() && (chunks.len() != count || chunks[r.chunk_index as usize].is_some()) {
+        return Err(protocol(
+            id,
+            format!("inconsistent chunk {} of {}", r.chunk_index, count),
+        ));
+    }
+    if r.dof as usize > MAX_DOF || r.chunk_points as usize > POINTS_PER_CHUNK {
+        return Err(protocol(id, "dof or chunk points beyond capacity"));
+    }
+    Ok(())
+}
+
+fn assemble(id: u64, chunks: Vec<Option<Box<Response>>>) -> Result<Reply, ClientError> {
+    let chunks: Vec<Box<Response>> = chunks.into_iter().flatten().collect();
+    let head = &chunks[0];
+    let status = Status::from_u32(head.status)
+        .ok_or_else(|| protocol(id, format!("unknown status {}", head.status)))?;
+    let mut points = Vec::with_capacity(head.point_count as usize);
+    for c in &chunks {
+        if c.first_point as usize != points.len() {
+            return Err(protocol(id, "chunks out of order"));
+        }
+        points.extend_from_slice(&c.points[..c.chunk_points as usize]);
+    }
+    if points.len() != head.point_count as usize {
+        return Err(protocol(
+            id,
+            format!("{} points of {}", points.len(), head.point_count),
+        ));
+    }
+    let dof = head.dof as usize;
+    Ok(Reply {
+        id,
+        status,
+        detail: read_str(&head.detail).unwrap_or("").to_string(),
+        goal_index: usize::try_from(head.goal_index).ok(),
+        candidates: head.candidates,
+        waypoints: head.waypoints,
+        min_clearance: head.min_clearance,
+        duration: head.duration,
+        timings: head.timings,
+        stats: head.stats,
+        source: read_str(&head.source).unwrap_or("").to_string(),
+        joint_names: head.joint_names[..dof]
+            .iter()
+            .map(|n| read_str(n).unwrap_or("").to_string())
+            .collect(),
+        dof,
+        points,
+    })
+}

@@ -1,0 +1,620 @@
+//! The planning server: one iceoryx2 server port shared by a pool of worker threads, each of
+//! which receives a request, validates it, plans it against the current snapshot of its scene
+//! and streams the answer back. The main thread watches for SIGINT / SIGTERM (through the
+//! iceoryx2 node) and cleans up the resources of dead nodes (crashed clients or servers) once a
+//! second.
+//!
+//! # Behaviour
+//! - Every request gets exactly one answer (one or more chunks of the same id), unless its
+//!   client is gone by then; malformed requests get a typed error status, a panic while planning
+//!   gets [`Status::Internal`]; the worker carries on either way.
+//! - Shutdown: on a termination signal or [`ServerHandle::stop`], workers stop after answering
+//!   every request already received by the port.
+//! - The learned policy plugs in through [`PlannerFactory`]: the factory builds each worker's
+//!   planners (the default one builds `Planner::new`; a policy factory adds
+//!   `with_first_source(policy)`).
+
+use std::collections::HashMap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::{ipc_threadsafe, NodeBuilder, NodeName};
+use prophet_ik::Chain;
+use prophet_planner::pipeline::GoalFailure;
+use prophet_planner::{PlanError, PlanResult, PlanStatus, Planner, PlannerSettings};
+use tracing::{debug, info, warn};
+
+use crate::backoff::{Backoff, BackoffSettings};
+use crate::decode::{check_joint_counts, decode, Decoded, RequestError};
+use crate::messages::{
+    fixed_str, Request, RequestKind, Response, Stats, Status, Timings, TrajectoryPoint, MAX_DOF,
+    MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+};
+use crate::scenes::{SceneRegistry, SceneSnapshot};
+use crate::service::{open_or_create, ServiceError, DEFAULT_SERVICE};
+use crate::stats::ServerStats;
+
+type Svc = ipc_threadsafe::Service;
+type PlanServer = Server<Svc, Request, (), Response, ()>;
+type Active = ActiveRequest<Svc, Request, (), Response, ()>;
+
+/// Builds the planners of the workers (one per scene, time limit and seed).
+pub trait PlannerFactory: Send + Sync + std::fmt::Debug {
+    fn planner(&self, chain: &Chain, settings: PlannerSettings) -> Result<Planner, PlanError>;
+}
+
+/// The pipeline's default sources (optimiser, then sampler).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DefaultPlanners;
+
+impl PlannerFactory for DefaultPlanners {
+    fn planner(&self, chain: &Chain, settings: PlannerSettings) -> Result<Planner, PlanError> {
+        Planner::new(chain, settings)
+    }
+}
+
+/// Settings of the server.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerSettings {
+    /// iceoryx2 service name (default [`DEFAULT_SERVICE`], "prophet/plan").
+    pub service: String,
+    /// Worker threads (default 0: one per core, `std::thread::available_parallelism`).
+    pub workers: usize,
+    /// The planner settings; a request's time limit and seed replace `time_limit` and `seed`.
+    pub planner: PlannerSettings,
+    /// How idle workers poll the port.
+    pub backoff: BackoffSettings,
+    /// How often the main thread looks for dead nodes to clean up (default 1 s).
+    pub cleanup_interval: Duration,
+}
+
+impl Default for ServerSettings {
+    fn default() -> Self {
+        ServerSettings {
+            service: DEFAULT_SERVICE.to_string(),
+            workers: 0,
+            planner: PlannerSettings::default(),
+            backoff: BackoffSettings::default(),
+            cleanup_interval: Duration::from_secs(1),
+        }
+    }
+}
+
+impl ServerSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        self.planner.validate()?;
+        self.backoff.validate()?;
+        if self.cleanup_interval.is_zero() {
+            return Err("cleanup_interval must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// The worker count: `workers`, or the cores when 0.
+    pub fn worker_count(&self) -> usize {
+        if self.workers > 0 {
+            self.workers
+        } else {
+            std::thread::available_parallelism().map_or(2, |n| n.get())
+        }
+    }
+}
+
+/// Why the server could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServeError {
+    #[error("invalid server settings: {0}")]
+    Settings(String),
+    #[error("no scenes loaded")]
+    NoScenes,
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+}
+
+impl ServeError {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ServeError::Settings(_) => "invalid_settings",
+            ServeError::NoScenes => "no_scenes",
+            ServeError::Service(e) => e.kind(),
+        }
+    }
+}
+
+/// A running server (see [`ServerHandle::spawn`]).
+#[derive(Debug)]
+pub struct ServerHandle {
+    stop: Arc<AtomicBool>,
+    main: Option<JoinHandle<Stats>>,
+}
+
+impl ServerHandle {
+    /// Starts a server on its own threads (for tests, benchmarks and embedding).
+    pub fn spawn(
+        settings: ServerSettings,
+        registry: Arc<SceneRegistry>,
+        factory: Arc<dyn PlannerFactory>,
+    ) -> Result<ServerHandle, ServeError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let ready = std::sync::mpsc::channel();
+        let s = stop.clone();
+        let main = std::thread::Builder::new()
+            .name("prophet-serve".into())
+            .spawn(move || {
+                let mut tx = Some(ready.0);
+                match serve_with(&settings, registry, factory, s, &mut tx) {
+                    Ok(stats) => stats,
+                    Err(e) => {
+                        if let Some(tx) = tx {
+                            let _ = tx.send(Err(e));
+                        }
+                        Stats::default()
+                    }
+                }
+            })
+            .expect("spawn the server thread");
+        match ready.1.recv() {
+            Ok(Ok(())) => Ok(ServerHandle {
+                stop,
+                main: Some(main),
+            }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(ServeError::Settings("the server thread ended early".into())),
+        }
+    }
+
+    /// Stops the server after the requests already received; returns its final statistics.
+    pub fn stop(mut self) -> Stats {
+        self.stop.store(true, Ordering::SeqCst);
+        self.main
+            .take()
+            .map(|h| h.join().unwrap_or_default())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for ServerHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(h) = self.main.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Serves until SIGINT or SIGTERM; returns the final statistics.
+pub fn serve(
+    settings: &ServerSettings,
+    registry: Arc<SceneRegistry>,
+    factory: Arc<dyn PlannerFactory>,
+) -> Result<Stats, ServeError> {
+    serve_with(
+        settings,
+        registry,
+        factory,
+        Arc::new(AtomicBool::new(false)),
+        &mut None,
+    )
+}
+
+type Ready = Option<std::sync::mpsc::Sender<Result<(), ServeError>>>;
+
+fn serve_with(
+    settings: &ServerSettings,
+    registry: Arc<SceneRegistry>,
+    factory: Arc<dyn PlannerFactory>,
+    stop: Arc<AtomicBool>,
+    ready: &mut Ready,
+) -> Result<Stats, ServeError> {
+    settings.validate().map_err(ServeError::Settings)?;
+    if registry.is_empty() {
+        return Err(ServeError::NoScenes);
+    }
+    let node_name = NodeName::new("prophet-serve").expect("valid node name");
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .create::<Svc>()
+        .map_err(|e| ServiceError::Node(format!("{e:?}")))?;
+    let service = open_or_create(&node, &settings.service)?;
+    let server: Arc<PlanServer> =
+        Arc::new(
+            service
+                .server_builder()
+                .create()
+                .map_err(|e| ServiceError::Port {
+                    port: "server",
+                    name: settings.service.clone(),
+                    message: format!("{e:?}"),
+                })?,
+        );
+    let workers = settings.worker_count();
+    let stats = Arc::new(ServerStats::new(workers, registry.len()));
+    info!(service = %settings.service, workers, scenes = ?registry.names(), "prophet serve: ready");
+    let handles: Vec<JoinHandle<()>> = (0..workers)
+        .map(|i| {
+            let w = Worker {
+                server: server.clone(),
+                registry: registry.clone(),
+                factory: factory.clone(),
+                stats: stats.clone(),
+                stop: stop.clone(),
+                settings: settings.clone(),
+                planners: HashMap::new(),
+            };
+            std::thread::Builder::new()
+                .name(format!("prophet-worker-{i}"))
+                .spawn(move || w.run())
+                .expect("spawn a worker")
+        })
+        .collect();
+    if let Some(tx) = ready.take() {
+        let _ = tx.send(Ok(()));
+    }
+    let mut last_cleanup = Instant::now();
+    while !stop.load(Ordering::SeqCst) {
+        if node.wait(Duration::from_millis(10)).is_err() {
+            info!("prophet serve: termination signal, finishing the requests in hand");
+            break;
+        }
+        if last_cleanup.elapsed() >= settings.cleanup_interval {
+            last_cleanup = Instant::now();
+            let c = node.try_cleanup_dead_nodes();
+            if c.cleanups > 0 || c.failed_cleanups > 0 {
+                info!(
+                    cleaned = c.cleanups,
+                    failed = c.failed_cleanups,
+                    "prophet serve: removed the resources of dead nodes"
+                );
+            }
+        }
+    }
+    stop.store(true, Ordering::SeqCst);
+    for h in handles {
+        if h.join().is_err() {
+            warn!("prophet serve: a worker thread panicked outside a request");
+        }
+    }
+    let s = stats.snapshot();
+    info!(
+        requests = s.requests,
+        solved = s.solved,
+        no_plan = s.no_plan,
+        rejected = s.rejected,
+        updates = s.updates,
+        internal_errors = s.internal_errors,
+        p50_us = s.latency_p50_us,
+        p99_us = s.latency_p99_us,
+        "prophet serve: stopped"
+    );
+    Ok(s)
+}
+
+/// What a request is answered with.
+#[derive(Debug)]
+enum Answer {
+    Rejected(RequestError),
+    Updated,
+    Stats(Stats),
+    Planned {
+        snapshot: Arc<SceneSnapshot>,
+        result: Box<PlanResult>,
+    },
+    Internal(String),
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct PlannerKey {
+    scene: String,
+    time_limit: Duration,
+    seed: u64,
+}
+
+/// Bound of each worker's planner cache (cleared when full).
+const MAX_CACHED_PLANNERS: usize = 64;
+
+struct Worker {
+    server: Arc<PlanServer>,
+    registry: Arc<SceneRegistry>,
+    factory: Arc<dyn PlannerFactory>,
+    stats: Arc<ServerStats>,
+    stop: Arc<AtomicBool>,
+    settings: ServerSettings,
+    planners: HashMap<PlannerKey, Planner>,
+}
+
+impl Worker {
+    fn run(mut self) {
+        let mut backoff = Backoff::new(self.settings.backoff);
+        loop {
+            match self.server.receive() {
+                Ok(Some(active)) => {
+                    backoff.reset();
+                    self.handle(active);
+                }
+                Ok(None) => {
+                    if self.stop.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    backoff.wait();
+                }
+                Err(e) => {
+                    warn!(error = ?e, "prophet serve: receive failed");
+                    if self.stop.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    backoff.wait();
+                }
+            }
+        }
+    }
+
+    fn handle(&mut self, active: Active) {
+        let t0 = Instant::now();
+        let request: &Request = active.payload();
+        let (id, kind) = (request.id, request.kind);
+        let answer = match catch_unwind(AssertUnwindSafe(|| self.answer(request))) {
+            Ok(a) => a,
+            Err(panic) => {
+                let msg = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".into());
+                warn!(id, message = %msg, "prophet serve: request handler panicked");
+                Answer::Internal(msg)
+            }
+        };
+        let status = send(&active, id, kind, &answer, t0);
+        let latency = t0.elapsed();
+        self.stats.record(
+            status,
+            kind == RequestKind::Update as u32,
+            kind == RequestKind::Plan as u32,
+            latency,
+        );
+        debug!(
+            id,
+            kind,
+            status = status.kind(),
+            us = latency.as_secs_f64() * 1e6,
+            "answered"
+        );
+    }
+
+    fn answer(&mut self, request: &Request) -> Answer {
+        let d = match decode(request) {
+            Ok(d) => d,
+            Err(e) => return Answer::Rejected(e),
+        };
+        match d.kind {
+            RequestKind::Stats => Answer::Stats(self.stats.snapshot()),
+            RequestKind::Update => match self.registry.apply(&d.scene, &d.updates) {
+                Ok(s) => {
+                    info!(scene = %d.scene, revision = s.revision, updates = d.updates.len(), "scene updated");
+                    Answer::Updated
+                }
+                Err(e) => Answer::Rejected(e),
+            },
+            RequestKind::Plan => match self.plan(&d) {
+                Ok(a) => a,
+                Err(e) => Answer::Rejected(e),
+            },
+        }
+    }
+
+    fn plan(&mut self, d: &Decoded) -> Result<Answer, RequestError> {
+        let snapshot = if d.updates.is_empty() {
+            self.registry
+                .get(&d.scene)
+                .ok_or_else(|| RequestError::UnknownScene {
+                    name: d.scene.clone(),
+                })?
+        } else {
+            self.registry.apply(&d.scene, &d.updates)?
+        };
+        check_joint_counts(d, snapshot.world.dof())?;
+        let key = PlannerKey {
+            scene: d.scene.clone(),
+            time_limit: d.time_limit.unwrap_or(self.settings.planner.time_limit),
+            seed: d.seed,
+        };
+        if !self.planners.contains_key(&key) {
+            if self.planners.len() >= MAX_CACHED_PLANNERS {
+                self.planners.clear();
+            }
+            let settings = PlannerSettings {
+                time_limit: key.time_limit,
+                seed: key.seed,
+                ..self.settings.planner.clone()
+            };
+            let planner = self
+                .factory
+                .planner(snapshot.world.chain(), settings)
+                .map_err(|e| RequestError::BadValue {
+                    field: "time_limit".into(),
+                    message: e.to_string(),
+                })?;
+            self.planners.insert(key.clone(), planner);
+        }
+        let planner = &self.planners[&key];
+        let start = d.start.as_deref().unwrap_or(&snapshot.scene.start);
+        let margin = d.clearance.unwrap_or(snapshot.scene.clearance);
+        let result = planner
+            .plan(&snapshot.world, start, &d.goals, margin)
+            .map_err(|e| RequestError::BadValue {
+                field: "request".into(),
+                message: e.to_string(),
+            })?;
+        Ok(Answer::Planned {
+            snapshot,
+            result: Box::new(result),
+        })
+    }
+}
+
+fn failure_text(i: usize, f: &GoalFailure) -> String {
+    match f {
+        GoalFailure::Unreachable {
+            position_error,
+            rotation_error,
+        } => format!(
+            "goal {i}: unreachable (position error {position_error:.3} m, rotation error {rotation_error:.3} rad)"
+        ),
+        GoalFailure::InCollision { pair, distance, .. } => format!(
+            "goal {i}: in collision ({} - {} at {distance:.4} m)",
+            pair.0, pair.1
+        ),
+        GoalFailure::Invalid { message } => format!("goal {i}: invalid ({message})"),
+        other => format!("goal {i}: {other:?}"),
+    }
+}
+
+/// The status and detail of an answer, and the trajectory when solved.
+fn outcome(answer: &Answer) -> (Status, String) {
+    match answer {
+        Answer::Rejected(e) => (e.status(), e.to_string()),
+        Answer::Updated | Answer::Stats(_) => (Status::Ok, String::new()),
+        Answer::Internal(m) => (Status::Internal, m.clone()),
+        Answer::Planned { result, .. } => {
+            match &result.status {
+                PlanStatus::Solved => {
+                    let n = result.trajectory.as_ref().map_or(0, |t| t.points.len());
+                    if n > MAX_POINTS {
+                        (
+                        Status::TrajectoryTooLong,
+                        format!("the trajectory has {n} points, the service sends at most {MAX_POINTS}"),
+                    )
+                    } else {
+                        (Status::Ok, String::new())
+                    }
+                }
+                PlanStatus::InvalidStart { message } => (Status::InvalidStart, message.clone()),
+                PlanStatus::InvalidGoal { failures } => (
+                    Status::InvalidGoal,
+                    failures
+                        .iter()
+                        .enumerate()
+                        .map(|(i, f)| failure_text(i, f))
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                ),
+                PlanStatus::NoPath { tried } => (
+                    Status::NoPath,
+                    format!(
+                        "no certified path within the budget; tried {}",
+                        tried.join(", ")
+                    ),
+                ),
+                other => (Status::Internal, format!("unknown plan status {other:?}")),
+            }
+        }
+    }
+}
+
+/// Streams the answer; returns its status.
+fn send(active: &Active, id: u64, kind: u32, answer: &Answer, t0: Instant) -> Status {
+    let (status, detail) = outcome(answer);
+    let fill_header = |r: &mut Response| {
+        r.version = PROTOCOL_VERSION;
+        r.status = status as u32;
+        r.id = id;
+        r.kind = kind;
+        r.error_kind = fixed_str(if status == Status::Ok {
+            ""
+        } else {
+            status.kind()
+        });
+        r.detail = fixed_str(&detail);
+    };
+    let solved = match answer {
+        Answer::Planned { snapshot, result } if status == Status::Ok => Some((snapshot, result)),
+        _ => None,
+    };
+    let Some((snapshot, result)) = solved else {
+        let Ok(mut r) = active.loan() else {
+            debug!(id, "client gone before the answer");
+            return status;
+        };
+        fill_header(&mut r);
+        if let Answer::Stats(s) = answer {
+            r.stats = *s;
+        }
+        if let Answer::Planned { result, .. } = answer {
+            r.timings = timings(result, t0);
+            r.candidates = result.candidates as u32;
+        }
+        if let Err(e) = r.send() {
+            debug!(id, error = ?e, "answer not delivered");
+        }
+        return status;
+    };
+    let traj = result
+        .trajectory
+        .as_ref()
+        .expect("solved plans carry a trajectory");
+    let chain = snapshot.world.chain();
+    let dof = chain.dof().min(MAX_DOF);
+    let n = traj.points.len();
+    let chunks = n.div_ceil(POINTS_PER_CHUNK).max(1);
+    let mut tm = timings(result, t0);
+    for c in 0..chunks {
+        let Ok(mut r) = active.loan() else {
+            debug!(id, chunk = c, "client gone during the answer");
+            return status;
+        };
+        fill_header(&mut r);
+        r.chunk_index = c as u16;
+        r.chunk_count = chunks as u16;
+        r.point_count = n as u32;
+        r.first_point = (c * POINTS_PER_CHUNK) as u32;
+        r.dof = dof as u32;
+        r.goal_index = result.goal_index.map_or(-1, |g| g as i32);
+        r.candidates = result.candidates as u32;
+        r.waypoints = result.path.as_ref().map_or(0, Vec::len) as u32;
+        r.min_clearance = result.min_clearance.unwrap_or(f64::NAN);
+        r.duration = traj.duration();
+        r.source = fixed_str(result.source.as_deref().unwrap_or(""));
+        for (k, name) in chain.joint_names().iter().take(MAX_DOF).enumerate() {
+            r.joint_names[k] = fixed_str(name);
+        }
+        let points =
+            &traj.points[(c * POINTS_PER_CHUNK).min(n)..((c + 1) * POINTS_PER_CHUNK).min(n)];
+        r.chunk_points = points.len() as u32;
+        for (dst, p) in r.points.iter_mut().zip(points) {
+            *dst = TrajectoryPoint::ZERO;
+            dst.positions[..dof].copy_from_slice(&p.positions[..dof]);
+            dst.velocities[..dof].copy_from_slice(&p.velocities[..dof]);
+            dst.accelerations[..dof].copy_from_slice(&p.accelerations[..dof]);
+            dst.time_from_start = p.time;
+        }
+        if c == 0 {
+            tm.server_us = t0.elapsed().as_secs_f64() * 1e6;
+        }
+        r.timings = tm;
+        if let Err(e) = r.send() {
+            debug!(id, error = ?e, "answer not delivered");
+            return status;
+        }
+    }
+    status
+}
+
+fn timings(result: &PlanResult, t0: Instant) -> Timings {
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let t = &result.timings;
+    Timings {
+        validate_us: us(t.validate),
+        ik_us: us(t.ik),
+        path_us: us(t.path),
+        certify_us: us(t.certify),
+        timing_us: us(t.timing),
+        total_us: us(t.total),
+        server_us: us(t0.elapsed()),
+    }
+}
