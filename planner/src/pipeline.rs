@@ -12,7 +12,27 @@
 //!    segments between samples, which is what a controller executes) is certified again. When
 //!    the blends of the timing fail that check, the path is timed without blends, which keeps
 //!    every sample on the certified path.
+//!
+//! # Work done once
+//! Every segment check the planner itself runs during one [`Planner::plan`] (through
+//! [`Context::path_is_certified`], the sampler, the approach chains and the final check) goes
+//! through a per-plan memo keyed by the exact bits of both ends, the world and the margin. A
+//! segment a source certified is therefore not certified again in step 5, and a straight line
+//! that failed is not tried twice. The memo only ever holds results of
+//! `CollisionWorld::segment_is_safe` on the same world (borrowed, so unchanged, for the whole
+//! plan) at the same margin; paths the safety crate's SQP returns, or that a source hands over,
+//! are certified in step 4 or 5 like any other.
+//!
+//! Without a policy plugged in, the straight lines to the candidates are tried before the
+//! approach chains are computed (the optimiser would return the first free one anyway), so an
+//! open scene pays for no approach chain.
+//!
+//! # Budget
+//! Sources get the budget minus [`PlannerSettings::final_reserve`]; the certification and timing
+//! after them check the full deadline and end in `NoPath` rather than overrun it.
 
+use std::cell::RefCell;
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use prophet_ik::{Chain, IkError, IkSolver, NumericIk, UrIk};
@@ -23,6 +43,91 @@ use prophet_safety::{CollisionWorld, SegmentCheck};
 use crate::rrt::{rrt_connect, shortcut, RrtOutcome, RrtSettings, Space};
 use crate::settings::PlannerSettings;
 use crate::timing::{parameterize, TimedTrajectory, TimingSettings};
+
+/// Results of the segment checks of the plan running on this thread: `Some(min_clearance_seen)`
+/// for a certified segment, `None` for one that is not.
+struct Memo {
+    /// Address of the world of the running plan.
+    world: usize,
+    margin: f64,
+    entries: HashMap<Box<[u64]>, Option<f64>>,
+}
+
+thread_local! {
+    static MEMO: RefCell<Option<Memo>> = const { RefCell::new(None) };
+}
+
+/// The memo's lifetime: one `plan` call. Restores whatever was there before on drop (also when
+/// unwinding), so that a memo never outlives the borrow of its world.
+struct MemoScope {
+    previous: Option<Memo>,
+}
+
+impl MemoScope {
+    fn enter(world: &CollisionWorld, margin: f64) -> Self {
+        let memo = Memo {
+            world: world as *const CollisionWorld as usize,
+            margin,
+            entries: HashMap::new(),
+        };
+        MemoScope {
+            previous: MEMO.with(|m| m.replace(Some(memo))),
+        }
+    }
+}
+
+impl Drop for MemoScope {
+    fn drop(&mut self) {
+        let previous = self.previous.take();
+        MEMO.with(|m| *m.borrow_mut() = previous);
+    }
+}
+
+/// The key of the segment `a -> b`: both ends' bits, the smaller end first (a segment and its
+/// reverse are the same set of configurations, so they share one certificate).
+fn memo_key(a: &[f64], b: &[f64]) -> Box<[u64]> {
+    let bits = |q: &[f64]| q.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+    let (a, b) = (bits(a), bits(b));
+    let (first, second) = if a <= b { (a, b) } else { (b, a) };
+    first.into_iter().chain(second).collect()
+}
+
+/// CERTIFIED: `Some(smallest exact distance seen)` when the straight segment `a -> b` keeps
+/// `margin` throughout (`CollisionWorld::segment_is_safe`), `None` otherwise. Inside a plan on
+/// the same world and margin, each segment is checked once.
+fn certify_segment(world: &CollisionWorld, a: &[f64], b: &[f64], margin: f64) -> Option<f64> {
+    let address = world as *const CollisionWorld as usize;
+    let key = MEMO.with(|m| {
+        let m = m.borrow();
+        m.as_ref()
+            .filter(|memo| memo.world == address && memo.margin.to_bits() == margin.to_bits())
+            .map(|_| memo_key(a, b))
+    });
+    if let Some(key) = &key {
+        let hit = MEMO.with(|m| {
+            m.borrow()
+                .as_ref()
+                .and_then(|memo| memo.entries.get(key).copied())
+        });
+        if let Some(result) = hit {
+            return result;
+        }
+    }
+    let result = match world.segment_is_safe(a, b, margin) {
+        SegmentCheck::Safe {
+            min_clearance_seen, ..
+        } => Some(min_clearance_seen),
+        SegmentCheck::Unsafe { .. } => None,
+    };
+    if let Some(key) = key {
+        MEMO.with(|m| {
+            if let Some(memo) = m.borrow_mut().as_mut() {
+                memo.entries.insert(key, result);
+            }
+        });
+    }
+    result
+}
 
 /// Whether `a` and `b` both lie (within 1e-12 rad) on one segment of `path`; `hint` is where the
 /// search starts (samples come in path order).
@@ -200,11 +305,8 @@ pub struct Context<'a> {
 impl Context<'_> {
     /// Whether every segment of `path` is certified at the margin.
     pub fn path_is_certified(&self, path: &[Vec<f64>]) -> bool {
-        path.windows(2).all(|s| {
-            self.world
-                .segment_is_safe(&s[0], &s[1], self.margin)
-                .is_safe()
-        })
+        path.windows(2)
+            .all(|s| certify_segment(self.world, &s[0], &s[1], self.margin).is_some())
     }
 
     /// Repairs `path` with the safety crate's SQP within `deadline`; `Some` only when certified.
@@ -223,6 +325,30 @@ impl Context<'_> {
             _ => None,
         }
     }
+}
+
+/// The first candidate, in order, whose straight joint line from `start` is certified.
+fn straight_line(
+    ctx: &Context<'_>,
+    start: &[f64],
+    candidates: &[Candidate],
+    deadline: Instant,
+) -> Option<FoundPath> {
+    for (i, c) in candidates.iter().enumerate() {
+        if Instant::now() >= deadline {
+            return None;
+        }
+        let path = vec![start.to_vec(), c.q.clone()];
+        if ctx.path_is_certified(&path) {
+            return Some(FoundPath {
+                path,
+                candidate: i,
+                repaired: false,
+                certified: true,
+            });
+        }
+    }
+    None
 }
 
 /// The trajectory optimiser: straight joint-space lines to the candidates, then via-point seeds,
@@ -246,20 +372,13 @@ impl PathSource for OptimizerSource {
         // sampler always gets its turn.
         let left = deadline.saturating_duration_since(Instant::now());
         let deadline = Instant::now() + left.mul_f64(ctx.settings.optimizer_share);
-        // Straight lines first: often the answer in open cells, and cheap to certify.
-        for (i, c) in candidates.iter().enumerate() {
-            let path = vec![start.to_vec(), c.q.clone()];
-            if ctx.path_is_certified(&path) {
-                return Some(FoundPath {
-                    path,
-                    candidate: i,
-                    repaired: false,
-                    certified: true,
-                });
-            }
-            if Instant::now() >= deadline {
-                return None;
-            }
+        // Straight lines first: often the answer in open cells, and cheap to certify (and
+        // already checked, in the plan's memo, when the planner tried them before the chains).
+        if let Some(found) = straight_line(ctx, start, candidates, deadline) {
+            return Some(found);
+        }
+        if Instant::now() >= deadline {
+            return None;
         }
         // The SQP from the straight line, then from via points lifted in the first joints (the
         // shoulder usually clears an obstacle by going over or around it).
@@ -328,7 +447,7 @@ impl Space for WorldSpace<'_> {
         self.world.is_valid(q, self.margin)
     }
     fn segment_is_valid(&self, a: &[f64], b: &[f64]) -> bool {
-        self.world.segment_is_safe(a, b, self.margin).is_safe()
+        certify_segment(self.world, a, b, self.margin).is_some()
     }
 }
 
@@ -383,6 +502,8 @@ pub struct Planner {
     vmax: Vec<f64>,
     amax: Vec<f64>,
     sources: Vec<Box<dyn PathSource>>,
+    /// The built-in optimiser is the first source (no source was put before it).
+    optimizer_first: bool,
 }
 
 #[derive(Debug)]
@@ -443,12 +564,14 @@ impl Planner {
             vmax,
             amax,
             sources: vec![Box::new(OptimizerSource), Box::new(SamplerSource)],
+            optimizer_first: true,
         })
     }
 
     /// Puts `source` first (the learned policy plugs in here).
     pub fn with_first_source(mut self, source: Box<dyn PathSource>) -> Self {
         self.sources.insert(0, source);
+        self.optimizer_first = false;
         self
     }
 
@@ -474,6 +597,12 @@ impl Planner {
     ) -> Result<PlanResult, PlanError> {
         let t0 = Instant::now();
         let deadline = t0 + self.settings.time_limit;
+        // The sources stop early enough to leave the final certification and timing its share.
+        let source_deadline = t0
+            + self
+                .settings
+                .time_limit
+                .mul_f64(1.0 - self.settings.final_reserve);
         let chain = world.chain();
         if !(margin.is_finite() && margin >= 0.0) {
             return Err(PlanError::BadInput(format!(
@@ -504,6 +633,8 @@ impl Planner {
             Ok(r)
         };
 
+        let _memo = MemoScope::enter(world, margin);
+
         // 1. The start.
         if let Err(e) = chain.validate_joints(start) {
             timings.validate = t0.elapsed();
@@ -530,7 +661,7 @@ impl Planner {
 
         // 2. Goals to candidates.
         let t_ik = Instant::now();
-        let (candidates, failures) = self.candidates(world, start, goals, margin)?;
+        let (mut candidates, failures) = self.candidates(world, start, goals, margin)?;
         timings.ik = t_ik.elapsed();
         result.candidates = candidates.len();
         if candidates.is_empty() {
@@ -546,14 +677,27 @@ impl Planner {
         let t_path = Instant::now();
         let mut tried = Vec::new();
         let mut found = None;
-        for source in &self.sources {
-            tried.push(source.name().to_string());
-            if let Some(f) = source.find(&ctx, start, &candidates, deadline) {
-                found = Some((source.name(), f));
-                break;
+        if self.optimizer_first {
+            // What the optimiser tries first, before paying for approach chains.
+            found = straight_line(&ctx, start, &candidates, source_deadline)
+                .map(|f| (OptimizerSource.name(), f));
+            if found.is_some() {
+                tried.push(OptimizerSource.name().to_string());
             }
-            if Instant::now() >= deadline {
-                break;
+        }
+        if found.is_none() {
+            let t_chains = Instant::now();
+            self.add_approach_chains(world, goals, &mut candidates, margin, source_deadline);
+            timings.ik += t_chains.elapsed();
+            for source in &self.sources {
+                if Instant::now() >= source_deadline {
+                    break;
+                }
+                tried.push(source.name().to_string());
+                if let Some(f) = source.find(&ctx, start, &candidates, source_deadline) {
+                    found = Some((source.name(), f));
+                    break;
+                }
             }
         }
         timings.path = t_path.elapsed();
@@ -580,10 +724,17 @@ impl Planner {
 
         // 5. Time, sample, certify the samples.
         let t_time = Instant::now();
-        let timed = self.time_and_certify(world, &f.path, margin);
+        let timed = self
+            .time_and_certify(world, &f.path, margin, deadline)
+            // The budget is a promise: a trajectory finished after it is not returned.
+            .filter(|_| Instant::now() <= deadline);
         timings.timing = t_time.elapsed();
         let Some((trajectory, min_clearance)) = timed else {
-            tried.push("timing".into());
+            tried.push(if Instant::now() >= deadline {
+                "timing (budget spent)".into()
+            } else {
+                "timing".into()
+            });
             return finish(result, timings, PlanStatus::NoPath { tried });
         };
         result.trajectory = Some(trajectory);
@@ -679,10 +830,22 @@ impl Planner {
                 .sum::<f64>()
         };
         candidates.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
-        // Approach chains for the nearest candidates of pose goals.
+        Ok((candidates, failures))
+    }
+
+    /// Approach chains for the `approach_candidates` nearest candidates of pose goals (until
+    /// `deadline`).
+    fn add_approach_chains(
+        &self,
+        world: &CollisionWorld,
+        goals: &[Goal],
+        candidates: &mut [Candidate],
+        margin: f64,
+        deadline: Instant,
+    ) {
         let mut with_chain = 0;
         for c in candidates.iter_mut() {
-            if with_chain >= self.settings.approach_candidates {
+            if with_chain >= self.settings.approach_candidates || Instant::now() >= deadline {
                 break;
             }
             if let GoalTarget::Pose(pose) = &goals[c.goal].target {
@@ -690,7 +853,6 @@ impl Planner {
                 with_chain += 1;
             }
         }
-        Ok((candidates, failures))
     }
 
     /// Configurations reaching `pose` backed off by `approach_step`, `2 approach_step`, ... up
@@ -721,7 +883,7 @@ impl Planner {
                 .zip(&prev)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            if jump > 0.5 || !world.segment_is_safe(&q, &prev, margin).is_safe() {
+            if jump > 0.5 || certify_segment(world, &q, &prev, margin).is_none() {
                 break;
             }
             chain.push(q.clone());
@@ -732,25 +894,23 @@ impl Planner {
     }
 
     /// Times the certified `path`, certifies the sampled trajectory's segments, and returns it
-    /// with its certified minimum clearance. Falls back to unblended timing.
+    /// with its certified minimum clearance. Falls back to unblended timing. `None` when a check
+    /// fails or `deadline` passes first.
     fn time_and_certify(
         &self,
         world: &CollisionWorld,
         path: &[Vec<f64>],
         margin: f64,
+        deadline: Instant,
     ) -> Option<(TimedTrajectory, f64)> {
-        // The smallest exact distance met while certifying each path segment.
-        let certified: Vec<f64> = path
-            .windows(2)
-            .map(|s| match world.segment_is_safe(&s[0], &s[1], margin) {
-                SegmentCheck::Safe {
-                    min_clearance_seen, ..
-                } => min_clearance_seen,
-                SegmentCheck::Unsafe { .. } => f64::NAN,
-            })
-            .collect();
-        if certified.iter().any(|c| c.is_nan()) {
-            return None;
+        // The smallest exact distance met while certifying each path segment (from the memo
+        // for the segments a source certified in this plan).
+        let mut certified = Vec::with_capacity(path.len().saturating_sub(1));
+        for s in path.windows(2) {
+            if Instant::now() >= deadline {
+                return None;
+            }
+            certified.push(certify_segment(world, &s[0], &s[1], margin)?);
         }
         let blended = self.settings.timing.clone();
         let unblended = TimingSettings {
@@ -758,6 +918,9 @@ impl Planner {
             ..blended.clone()
         };
         for timing in [blended, unblended] {
+            if Instant::now() >= deadline {
+                return None;
+            }
             let Ok(traj) = parameterize(path, &self.vmax, &self.amax, &timing) else {
                 continue;
             };
@@ -773,6 +936,9 @@ impl Planner {
                     min_clearance = min_clearance.min(certified[i]);
                     continue;
                 }
+                if Instant::now() >= deadline {
+                    return None;
+                }
                 match world.segment_is_safe(&w[0].positions, &w[1].positions, margin) {
                     SegmentCheck::Safe {
                         min_clearance_seen, ..
@@ -783,12 +949,12 @@ impl Planner {
                     }
                 }
             }
-            // Exact distances at the path's waypoints complete the picture (a segment far from
-            // everything reports no distance at all).
-            for q in path {
-                min_clearance = min_clearance.min(world.clearance(q).distance);
-            }
             if ok {
+                // Exact distances at the path's waypoints complete the picture (a segment far
+                // from everything reports no distance at all).
+                for q in path {
+                    min_clearance = min_clearance.min(world.clearance(q).distance);
+                }
                 return Some((traj, min_clearance));
             }
         }

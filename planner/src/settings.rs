@@ -32,6 +32,10 @@ pub struct PlannerSettings {
     /// Fraction of the remaining budget the optimiser's SQP runs may use before the sampler
     /// takes over (default 0.4).
     pub optimizer_share: f64,
+    /// Fraction of `time_limit` kept back from the path sources for the final certification
+    /// and timing, so that a path found late still leaves in time (default 0.05: 50 ms of 1 s).
+    /// Whatever happens, a plan that would end after `time_limit` ends in `NoPath` instead.
+    pub final_reserve: f64,
     /// The sampling fallback.
     pub rrt: RrtSettings,
     /// Time parameterisation.
@@ -66,6 +70,7 @@ impl Default for PlannerSettings {
                 ..Default::default()
             },
             optimizer_share: 0.4,
+            final_reserve: 0.05,
             rrt: RrtSettings::default(),
             timing: TimingSettings::default(),
             default_acceleration_limit: 4.0,
@@ -98,6 +103,12 @@ impl PlannerSettings {
             return Err(format!(
                 "optimizer_share must be in (0, 1], got {}",
                 self.optimizer_share
+            ));
+        }
+        if !(self.final_reserve >= 0.0 && self.final_reserve < 1.0) {
+            return Err(format!(
+                "final_reserve must be in [0, 1), got {}",
+                self.final_reserve
             ));
         }
         self.rrt.validate()?;
