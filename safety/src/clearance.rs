@@ -8,8 +8,9 @@
 //! obstacles. Self pairs are pruned the same way with their two AABBs.
 //!
 //! # Narrow phase
-//! parry's `contact` (GJK, EPA when penetrating) gives the signed distance, the two closest
-//! points and the normal. For a non-convex obstacle mesh (a `TriMesh`), a body that touches no
+//! Convex pairs go through `narrow.rs` (parry's GJK and EPA on cores grown by radii, hill-climbing
+//! hull supports, and the support-gap lower bound as the reported distance: never larger than
+//! the truth). Non-convex obstacle meshes use parry's `contact`. For a non-convex obstacle mesh (a `TriMesh`), a body that touches no
 //! triangle but lies inside the closed mesh is found with a point-containment test of an interior
 //! point of the body; it is reported with distance `-(gap to the surface)` and the normal pointing
 //! from the surface towards the body's interior point (moving out decreases the depth).
@@ -28,6 +29,7 @@ use parry3d_f64::partitioning::TraversalAction;
 use parry3d_f64::query;
 
 use crate::collision_model::Body;
+use crate::narrow;
 use crate::shape::{point_to_vector, to_point, to_pose, to_vector3};
 use crate::world::CollisionWorld;
 
@@ -205,31 +207,31 @@ impl CollisionWorld {
     ) -> Option<Hit> {
         let body = &self.bodies[b];
         let obs = &self.obstacles[o];
-        // A capsule is its axis segment grown by a ball, so its signed distance is the
-        // segment's minus the radius, exactly. parry 0.31's GJK against the round capsule stops
-        // early (an absolute duplicate-point test in its simplex) and over-reports separated
-        // distances by up to 1.5e-5 m (measured against coal, safety/tests/clearance_reference.rs);
-        // against the segment it is within 1e-8 m.
-        let (shape, grow): (&dyn parry3d_f64::shape::Shape, f64) = match obs.shape.as_capsule() {
-            Some(capsule) => (&capsule.segment, capsule.radius),
-            None => (obs.shape.as_ref(), 0.0),
-        };
-        let c = query::contact(pose, body.shape.as_ref(), &obs.world, shape, cutoff + grow);
-        let hit = match c {
-            Ok(Some(c)) => Some(Hit {
-                dist: c.dist - grow,
-                pa: c.point1,
-                pb: c.point2 - c.normal1 * grow,
-                n: c.normal1,
-            }),
-            Ok(None) => None,
-            // Unsupported pair: be conservative (in contact).
-            Err(_) => Some(Hit {
-                dist: f64::NEG_INFINITY,
-                pa: pose.translation,
-                pb: obs.world.translation,
-                n: Vector::ZERO,
-            }),
+        let hit = match &obs.core {
+            // Convex obstacle: the certified narrow phase (`narrow.rs`).
+            Some(core) => narrow::contact(pose, &body.convex, &obs.world, core, cutoff),
+            None => match query::contact(
+                pose,
+                body.shape.as_ref(),
+                &obs.world,
+                obs.shape.as_ref(),
+                cutoff,
+            ) {
+                Ok(Some(c)) => Some(Hit {
+                    dist: c.dist,
+                    pa: c.point1,
+                    pb: c.point2,
+                    n: c.normal1,
+                }),
+                Ok(None) => None,
+                // Unsupported pair: be conservative (in contact).
+                Err(_) => Some(Hit {
+                    dist: f64::NEG_INFINITY,
+                    pa: pose.translation,
+                    pb: obs.world.translation,
+                    n: Vector::ZERO,
+                }),
+            },
         };
         if obs.convex || matches!(hit, Some(h) if h.dist <= 0.0) {
             return hit;
@@ -264,27 +266,7 @@ impl CollisionWorld {
     #[inline]
     pub(crate) fn body_body(&self, i: usize, j: usize, s: &Scratch, cutoff: f64) -> Option<Hit> {
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
-        match query::contact(
-            &s.poses[i],
-            a.shape.as_ref(),
-            &s.poses[j],
-            b.shape.as_ref(),
-            cutoff,
-        ) {
-            Ok(Some(c)) => Some(Hit {
-                dist: c.dist,
-                pa: c.point1,
-                pb: c.point2,
-                n: c.normal1,
-            }),
-            Ok(None) => None,
-            Err(_) => Some(Hit {
-                dist: f64::NEG_INFINITY,
-                pa: s.poses[i].translation,
-                pb: s.poses[j].translation,
-                n: Vector::ZERO,
-            }),
-        }
+        narrow::contact(&s.poses[i], &a.convex, &s.poses[j], &b.convex, cutoff)
     }
 
     pub(crate) fn witness(&self, a: usize, b: Body, h: &Hit) -> Witness {

@@ -36,6 +36,7 @@ use prophet_ik::{Chain, Motion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::narrow::Convex;
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
 
 /// What a collision body belongs to.
@@ -67,6 +68,8 @@ pub struct RobotBody {
     pub sphere_radius: f64,
     /// A point inside the body, in the parry shape's frame.
     pub interior_point: Point3<f64>,
+    /// The shape as a grown convex core for the narrow phase (`narrow.rs`).
+    pub(crate) convex: Convex,
     /// For each actuated joint k < frame: a configuration-independent bound on the distance
     /// from joint k's origin to `sphere_center` (metres); empty entries for k >= frame.
     pub reach: Vec<f64>,
@@ -124,6 +127,10 @@ pub fn make_body(
     let sphere_center = local * Point3::new(c.x, c.y, c.z);
     let sphere_radius = sphere.radius();
     let reach = joint_reach(chain, frame, &sphere_center);
+    let convex = Convex::of(&ps.shape).ok_or_else(|| MeshError::Degenerate {
+        path: std::path::PathBuf::new(),
+        problem: "robot body shape is not convex".into(),
+    })?;
     Ok(RobotBody {
         owner,
         frame,
@@ -133,6 +140,7 @@ pub fn make_body(
         sphere_center,
         sphere_radius,
         interior_point: ps.interior_point,
+        convex,
         reach,
     })
 }

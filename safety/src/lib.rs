@@ -4,6 +4,7 @@ pub mod certify;
 pub mod clearance;
 pub mod collision_model;
 pub mod generate;
+mod narrow;
 pub mod repair;
 pub mod scene;
 pub mod segment;

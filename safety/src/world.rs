@@ -14,6 +14,7 @@ use prophet_ik::Chain;
 use crate::collision_model::{
     allowed_link_pairs, link_bodies, make_body, Body, RobotBody, SelfCollisionSettings,
 };
+use crate::narrow::Convex;
 use crate::scene::Scene;
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
 
@@ -72,6 +73,8 @@ pub struct ObstacleEntry {
     pub aabb: Aabb,
     /// False for a non-convex mesh (a `TriMesh`; see `shape.rs`).
     pub convex: bool,
+    /// The convex form for the narrow phase (`narrow.rs`); `None` for a non-convex mesh.
+    pub(crate) core: Option<Convex>,
 }
 
 /// The robot, its collision bodies, the obstacles and the checked pairs. `Send + Sync`; every
@@ -302,6 +305,11 @@ impl CollisionWorld {
         })?;
         let world = to_pose(&(pose * ps.local));
         let aabb = ps.shape.compute_aabb(&world);
+        let core = if ps.convex {
+            Convex::of(&ps.shape)
+        } else {
+            None
+        };
         self.obstacles.push(ObstacleEntry {
             name: name.to_string(),
             pose,
@@ -311,6 +319,7 @@ impl CollisionWorld {
             world,
             aabb,
             convex: ps.convex,
+            core,
         });
         Ok(())
     }

@@ -92,6 +92,9 @@ struct Comparison {
     clearance_self: Worst,
     /// Problems that are not numeric differences (missing or unknown pairs).
     structural: Vec<String>,
+    /// Largest `prophet - coal` over all pairs (positive: prophet reports more clearance than
+    /// the reference, the unsafe side), with where.
+    max_excess: (f64, String),
 }
 
 impl Comparison {
@@ -122,6 +125,10 @@ impl Comparison {
         eprintln!(
             "  clearance(q), self-pair witness: n={} max excess over reference={:.3e} failures={}",
             c.n, c.max_diff, c.failures
+        );
+        eprintln!(
+            "  largest prophet - coal over all pairs: {:.3e} at {}",
+            self.max_excess.0, self.max_excess.1
         );
         for s in self.structural.iter().take(20) {
             eprintln!("  structural: {s}");
@@ -223,6 +230,9 @@ fn compare_file(file: &str) -> Comparison {
             );
             match prophet.get(*key) {
                 Some(&d) => {
+                    if d - d_ref > out.max_excess.0 || out.max_excess.1.is_empty() {
+                        out.max_excess = (d - d_ref, where_(key));
+                    }
                     let diff = (d - d_ref).abs();
                     out.pairs
                         .entry(group)
@@ -308,15 +318,12 @@ fn reference_files_cover_more_than_a_thousand_cases_within_the_activation_distan
     assert_eq!(total, 1_350);
 }
 
-// Fails with parry3d-f64 0.31.1 (measured): 317 of 16,750 separated capsule pairs (worst
-// 1.52e-5 m) and 426 of 17,720 separated cylinder pairs (worst 1.20e-5 m) are off by more than
-// 1e-6 m, always too large (unsafe side); boxes, spheres and every penetrating pair are within
-// 1.6e-8 m. Cause: GJK stops early because `VoronoiSimplex::add_point` rejects the next support
-// point as a duplicate with an absolute tolerance on a squared area (|ab x ap|^2 < 2.2e-15): with
-// a ~3 mm simplex edge a point 1.3e-5 m off the edge is rejected, and `closest_points` returns the
-// upper-bound witnesses with a 1.3e-5 m duality gap.
+// With parry3d-f64 0.31.1 used directly this failed (measured): 317 of 16,750 separated capsule
+// pairs (worst 1.52e-5 m) and 426 of 17,720 separated cylinder pairs (worst 1.20e-5 m) were too
+// LARGE (unsafe side), GJK stalling on parry's absolute duplicate-point tolerance. `narrow.rs`
+// now runs GJK on cores grown by radii, on shapes scaled by 1024, and reports the support-gap
+// lower bound along the normal.
 #[test]
-#[ignore = "parry 0.31 GJK stalls on cylinders: 426/17,720 separated cylinder pairs (worst 1.20e-5 m) exceed 1e-6 m, prophet too large; capsules fixed (segment minus radius: worst 5e-11 m)"]
 fn primitive_obstacle_distances_match_coal_to_a_micrometre() {
     let c = compare_file("clearance_reference_primitives.json");
     c.report("primitives");
@@ -324,13 +331,11 @@ fn primitive_obstacle_distances_match_coal_to_a_micrometre() {
     c.assert_within_tolerance("primitives");
 }
 
-// Fails with parry3d-f64 0.31.1 (measured): 1 of 18 penetrating convex-mesh pairs is off by
-// 2.26e-4 m (case 65, wrist_2_link|mesh_2: prophet -0.052158, coal -0.052384; EPA stops on a face
-// plane short of the support depth along its own normal, which equals coal's value), and the
-// same GJK stall as the primitive test puts 20 separated capsule pairs (worst 1.13e-5 m) and 22
-// separated cylinder pairs (worst 8.6e-6 m) above 1e-6 m.
+// With parry3d-f64 0.31.1 used directly this failed (measured): 1 of 18 penetrating convex-mesh
+// pairs was off by 2.26e-4 m (case 65, wrist_2_link|mesh_2: parry's EPA -0.052158, coal
+// -0.052384; EPA stopped on a face plane short of the support depth along its own normal, which
+// is what `narrow.rs` now reports), plus the GJK stall of the primitive test.
 #[test]
-#[ignore = "parry 0.31: EPA underestimates 1/18 penetrating mesh pairs by 2.26e-4 m; GJK stall puts 22/1,046 separated cylinder pairs (worst 8.6e-6 m) above 1e-6 m; capsules fixed"]
 fn convex_mesh_obstacle_distances_match_coal_to_a_tenth_of_a_millimetre() {
     let c = compare_file("clearance_reference_meshes.json");
     c.report("meshes");

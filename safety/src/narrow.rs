@@ -1,0 +1,536 @@
+//! The narrow phase between two convex shapes: signed distance, witness points and normal, with
+//! a certified lower bound.
+//!
+//! # Shapes
+//! Every convex shape is a core grown by a radius ([`Convex`]): a ball is a point grown by its
+//! radius, a capsule its axis segment grown by its radius, every other convex shape (box,
+//! cylinder, convex polyhedron) itself with radius 0. The signed distance of two grown shapes is
+//! the signed distance of their cores minus the two radii, exactly (Minkowski sums), and GJK on
+//! the cores avoids most of its trouble with round shapes. Convex polyhedra (robot link hulls and
+//! convex obstacle meshes) answer support queries by hill climbing over their vertex adjacency
+//! ([`Hull`]) instead of scanning every vertex.
+//!
+//! # The certified bound
+//! For any unit direction `n`, the support gap `-(h_A(n) + h_B(-n))` (`h` the support function,
+//! `A - B` the configuration-space obstacle) is a lower bound of the signed distance of `A` and
+//! `B`: for separated shapes every point of `A - B` has `-n . x >= -h_{A-B}(n)`, and the
+//! penetration depth is the minimum of `h_{A-B}` over all directions. parry 0.31's GJK stops
+//! early on curved cores (its simplex rejects a new support point with an absolute
+//! duplicate-point test, measured up to 1.2e-5 m too far on cylinders against coal) and its EPA
+//! can stop on a face plane short of the depth (2.3e-4 m too shallow on one mesh pair). Both
+//! errors are in the unsafe direction. So [`contact`] reports the support gap along the returned
+//! normal, never the GJK/EPA value: while the gap to GJK's upper bound `|p_b - p_a|` exceeds
+//! [`GAP_TOLERANCE`], GJK restarts from a simplex of the support point along the best normal
+//! (at most [`MAX_RESTARTS`] times); the distance reported is the best lower bound found, so it
+//! is never larger than the truth (up to rounding), whether or not GJK converged.
+//!
+//! A GJK that ends "beyond the cutoff" is accepted only when the support gap along its last
+//! direction proves it; otherwise (parry gives up after 100 iterations with the same answer) and
+//! when EPA fails, the result is the best support gap over 26 fixed directions, a sound lower
+//! bound.
+
+use std::cell::Cell;
+use std::sync::Arc;
+
+use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::query::epa::EPA;
+use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
+use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap};
+
+use crate::clearance::Hit;
+
+/// GJK restarts while its upper bound exceeds the certified lower bound by more than this (m).
+pub const GAP_TOLERANCE: f64 = 1e-10;
+/// GJK's own relative convergence test (`sqrt(10 eps)`): restarting below it changes nothing.
+const GJK_RELATIVE: f64 = 4.8e-8;
+/// At most this many GJK restarts per pair.
+pub const MAX_RESTARTS: usize = 12;
+
+/// A convex polyhedron with its vertex adjacency, for hill-climbing support queries.
+#[derive(Debug, Clone)]
+pub struct Hull {
+    points: Vec<Vector>,
+    /// Neighbours of vertex `v`: `adj[adj_start[v]..adj_start[v + 1]]` (every other vertex of
+    /// every face through `v`: a superset of the polytope's edges).
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
+    /// The extreme vertex along +x, -x, +y, -y, +z, -z (starting points of the climb).
+    axis: [u32; 6],
+}
+
+impl Hull {
+    /// The hull of a parry convex polyhedron.
+    pub fn new(poly: &ConvexPolyhedron) -> Self {
+        let points = poly.points().to_vec();
+        let n = points.len();
+        let mut sets: Vec<Vec<u32>> = vec![Vec::new(); n];
+        let fv = poly.vertices_adj_to_face();
+        for f in poly.faces() {
+            let s = f.first_vertex_or_edge as usize;
+            let verts = &fv[s..s + f.num_vertices_or_edges as usize];
+            for &a in verts {
+                for &b in verts {
+                    if a != b && !sets[a as usize].contains(&b) {
+                        sets[a as usize].push(b);
+                    }
+                }
+            }
+        }
+        let mut adj_start = Vec::with_capacity(n + 1);
+        let mut adj = Vec::new();
+        for s in &sets {
+            adj_start.push(adj.len() as u32);
+            adj.extend_from_slice(s);
+        }
+        adj_start.push(adj.len() as u32);
+        let dirs = [
+            Vector::X,
+            -Vector::X,
+            Vector::Y,
+            -Vector::Y,
+            Vector::Z,
+            -Vector::Z,
+        ];
+        let axis = dirs.map(|d| scan(&points, d) as u32);
+        Hull {
+            points,
+            adj_start,
+            adj,
+            axis,
+        }
+    }
+
+    /// The vertices.
+    #[cfg(test)]
+    pub fn points(&self) -> &[Vector] {
+        &self.points
+    }
+
+    /// A starting vertex for a climb along `dir`: the extreme vertex of the closest axis.
+    #[inline]
+    fn start(&self, dir: Vector) -> u32 {
+        let a = dir.abs();
+        let k = if a.x >= a.y && a.x >= a.z {
+            usize::from(dir.x < 0.0)
+        } else if a.y >= a.z {
+            2 + usize::from(dir.y < 0.0)
+        } else {
+            4 + usize::from(dir.z < 0.0)
+        };
+        self.axis[k]
+    }
+
+    /// The vertex farthest along `dir`, climbing from vertex `v`: a vertex none of whose
+    /// neighbours is farther is the farthest of a convex polytope (the polytope lies in the cone
+    /// of its edges at that vertex).
+    #[inline]
+    pub fn climb(&self, dir: Vector, mut v: u32) -> u32 {
+        let mut best = self.points[v as usize].dot(dir);
+        loop {
+            let (s, e) = (
+                self.adj_start[v as usize] as usize,
+                self.adj_start[v as usize + 1] as usize,
+            );
+            let from = v;
+            for &w in &self.adj[s..e] {
+                let d = self.points[w as usize].dot(dir);
+                if d > best {
+                    best = d;
+                    v = w;
+                }
+            }
+            if v == from {
+                return v;
+            }
+        }
+    }
+
+    /// The farthest vertex along `dir` (climbing from the closest axis' extreme vertex).
+    #[cfg(test)]
+    pub fn support(&self, dir: Vector) -> Vector {
+        self.points[self.climb(dir, self.start(dir)) as usize]
+    }
+}
+
+/// Index of the point farthest along `dir` by a full scan.
+fn scan(points: &[Vector], dir: Vector) -> usize {
+    let mut best = 0;
+    let mut best_d = f64::NEG_INFINITY;
+    for (i, p) in points.iter().enumerate() {
+        let d = p.dot(dir);
+        if d > best_d {
+            best_d = d;
+            best = i;
+        }
+    }
+    best
+}
+
+/// The core of a convex shape (see the module doc).
+#[derive(Debug, Clone)]
+pub(crate) enum Core {
+    Point,
+    Segment(Segment),
+    Hull(Arc<Hull>),
+    /// Any other convex parry shape with a support map (box, cylinder, cone...).
+    Other(SharedShape),
+}
+
+/// A convex shape as a core grown by `radius`.
+#[derive(Debug, Clone)]
+pub(crate) struct Convex {
+    pub core: Core,
+    pub radius: f64,
+}
+
+impl Convex {
+    /// The convex form of a parry shape, `None` when it is not convex with a support map
+    /// (triangle meshes, compounds).
+    pub fn of(shape: &SharedShape) -> Option<Self> {
+        if let Some(b) = shape.as_ball() {
+            return Some(Convex {
+                core: Core::Point,
+                radius: b.radius,
+            });
+        }
+        if let Some(c) = shape.as_capsule() {
+            return Some(Convex {
+                core: Core::Segment(c.segment),
+                radius: c.radius,
+            });
+        }
+        if let Some(p) = shape.as_convex_polyhedron() {
+            return Some(Convex {
+                core: Core::Hull(Arc::new(Hull::new(p))),
+                radius: 0.0,
+            });
+        }
+        shape.as_support_map()?;
+        Some(Convex {
+            core: Core::Other(shape.clone()),
+            radius: 0.0,
+        })
+    }
+
+    fn support(&self) -> Support<'_> {
+        match &self.core {
+            Core::Point => Support::Point,
+            Core::Segment(s) => Support::Segment(s),
+            Core::Hull(h) => Support::Hull(h, Cell::new(u32::MAX)),
+            Core::Other(s) => Support::Other(s.as_support_map().expect("checked in Convex::of")),
+        }
+    }
+}
+
+/// A support map over a core for one query (the hull remembers its last vertex: consecutive
+/// GJK directions are close, so the climb is short).
+enum Support<'a> {
+    Point,
+    Segment(&'a Segment),
+    Hull(&'a Hull, Cell<u32>),
+    Other(&'a dyn SupportMap),
+}
+
+impl SupportMap for Support<'_> {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        match self {
+            Support::Point => Vector::ZERO,
+            Support::Segment(s) => s.local_support_point(dir),
+            Support::Hull(h, last) => {
+                let from = match last.get() {
+                    u32::MAX => h.start(dir),
+                    v => v,
+                };
+                let v = h.climb(dir, from);
+                last.set(v);
+                h.points[v as usize]
+            }
+            Support::Other(s) => s.local_support_point(dir),
+        }
+    }
+}
+
+/// A support map scaled by [`SCALE`] (a power of two: exact), see [`contact`].
+struct Scaled<'a>(Support<'a>);
+
+impl SupportMap for Scaled<'_> {
+    #[inline]
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        self.0.local_support_point(dir) * SCALE
+    }
+}
+
+/// GJK and EPA run on the shapes scaled by this factor: parry's simplex rejects a new support
+/// point with absolute tolerances (`|ab x ap|^2 < 2.2e-15`) tuned for unit-sized shapes, which
+/// stalls GJK 1e-5 m short on the millimetre-sized simplices of our link and obstacle pairs.
+/// Scaled by 1024 the same tests reject only points within about 1e-11 m. A power of two keeps
+/// every scaled coordinate exact.
+const SCALE: f64 = 1024.0;
+
+/// `-(h_1(n) + h_2(-n))` in frame 1: a lower bound of the cores' signed distance for any unit
+/// `n`, with the two support points.
+#[inline]
+fn support_gap(pos12: &Pose, g1: &Scaled<'_>, g2: &Scaled<'_>, n: Vector) -> (f64, Vector, Vector) {
+    let s1 = g1.local_support_point(n);
+    let s2 = g2.support_point(pos12, -n);
+    (n.dot(s2 - s1), s1, s2)
+}
+
+/// The larger support gap of GJK's direction `n` and the direction of its witness points'
+/// difference `w` (when separated: the exact normal when the witnesses are exact), with it.
+#[inline]
+fn best_gap(pos12: &Pose, g1: &Scaled<'_>, g2: &Scaled<'_>, n: Vector, w: Vector) -> (f64, Vector) {
+    let (l, _, _) = support_gap(pos12, g1, g2, n);
+    match w.try_normalize() {
+        Some(m) if w.dot(n) > 0.0 => {
+            let (lm, _, _) = support_gap(pos12, g1, g2, m);
+            if lm > l {
+                (lm, m)
+            } else {
+                (l, n)
+            }
+        }
+        _ => (l, n),
+    }
+}
+
+/// The best support gap over 26 fixed directions (axes, edge and corner diagonals): a sound,
+/// loose lower bound used when GJK/EPA give no usable answer.
+fn fallback(pos12: &Pose, g1: &Scaled<'_>, g2: &Scaled<'_>) -> (f64, Vector, Vector, Vector) {
+    let mut best = (f64::NEG_INFINITY, Vector::ZERO, Vector::ZERO, Vector::X);
+    for x in -1i32..=1 {
+        for y in -1i32..=1 {
+            for z in -1i32..=1 {
+                if x == 0 && y == 0 && z == 0 {
+                    continue;
+                }
+                let n = Vector::new(x as f64, y as f64, z as f64).normalize();
+                let (g, s1, s2) = support_gap(pos12, g1, g2, n);
+                if g > best.0 {
+                    best = (g, s1, s2, n);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Signed distance of `a` at `pos1` and `b` at `pos2` (world poses), the witness points and the
+/// unit normal from `a` towards `b` (world frame); `None` when proven farther than `cutoff`.
+/// The distance is the certified lower bound of the module doc.
+pub(crate) fn contact(
+    pos1: &Pose,
+    a: &Convex,
+    pos2: &Pose,
+    b: &Convex,
+    cutoff: f64,
+) -> Option<Hit> {
+    let grow = a.radius + b.radius;
+    // Everything below is in frame 1 scaled by SCALE.
+    let prediction = (cutoff + grow) * SCALE;
+    let (g1, g2) = (Scaled(a.support()), Scaled(b.support()));
+    let mut pos12 = pos1.inv_mul(pos2);
+    pos12.translation *= SCALE;
+    let mut simplex = VoronoiSimplex::new();
+    let dir0 = pos12.translation.try_normalize().unwrap_or(Vector::X);
+    simplex.reset(CsoPoint::from_shapes(&pos12, &g1, &g2, dir0));
+    let mut res = gjk::closest_points(&pos12, &g1, &g2, prediction, true, &mut simplex);
+    if res == GJKResult::Intersection {
+        res = match EPA::new().closest_points(&pos12, &g1, &g2, &simplex) {
+            Some((p1, p2, n)) => GJKResult::ClosestPoints(p1, p2, n),
+            None => GJKResult::Intersection,
+        };
+    }
+    let (lb, p1, p2, n) = match res {
+        GJKResult::ClosestPoints(p1, p2, n) => {
+            let (mut lb, mut n_lb) = best_gap(&pos12, &g1, &g2, n, p2 - p1);
+            let mut ub = (p2 - p1).dot(n);
+            let (mut p1, mut p2, mut n_ub) = (p1, p2, n);
+            let mut restarts = 0;
+            // Only a separated pair's GJK can be continued; EPA's depth is reported by the
+            // support gap along its normal.
+            while ub > 0.0
+                && ub - lb > GAP_TOLERANCE * SCALE + GJK_RELATIVE * ub
+                && restarts < MAX_RESTARTS
+            {
+                restarts += 1;
+                let before = (lb, ub);
+                simplex.reset(CsoPoint::new(p1, p2));
+                match gjk::closest_points(&pos12, &g1, &g2, prediction, true, &mut simplex) {
+                    GJKResult::ClosestPoints(q1, q2, m) => {
+                        let (l, ml) = best_gap(&pos12, &g1, &g2, m, q2 - q1);
+                        if l > lb {
+                            lb = l;
+                            n_lb = ml;
+                        }
+                        let d = (q2 - q1).dot(m);
+                        if d < ub {
+                            ub = d;
+                            (p1, p2, n_ub) = (q1, q2, m);
+                        }
+                    }
+                    GJKResult::NoIntersection(dir) => {
+                        let (l, _, _) = support_gap(&pos12, &g1, &g2, dir);
+                        if l > prediction {
+                            return None;
+                        }
+                        break;
+                    }
+                    _ => break,
+                }
+                if (lb, ub) == before {
+                    break;
+                }
+            }
+            (lb, p1, p2, n_ub)
+        }
+        GJKResult::NoIntersection(dir) => {
+            let (l, s1, s2) = support_gap(&pos12, &g1, &g2, dir);
+            if l > prediction {
+                return None;
+            }
+            let (f, s1f, s2f, nf) = fallback(&pos12, &g1, &g2);
+            if f > prediction {
+                return None;
+            }
+            if l >= f {
+                (l, s1, s2, dir)
+            } else {
+                (f, s1f, s2f, nf)
+            }
+        }
+        _ => fallback(&pos12, &g1, &g2),
+    };
+    let pa = pos1.transform_point(p1 / SCALE + n * a.radius);
+    let pb = pos1.transform_point(p2 / SCALE - n * b.radius);
+    Some(Hit {
+        dist: lb / SCALE - grow,
+        pa,
+        pb,
+        n: pos1.rotation * n,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_dir(rng: &mut ChaCha8Rng) -> Vector {
+        loop {
+            let v = Vector::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            if v.length() > 0.1 && v.length() < 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+
+    #[test]
+    fn hill_climbing_finds_the_same_support_value_as_a_full_scan() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for shape in 0..20 {
+            // Points on and inside a squashed sphere, plus some coplanar points on a box face.
+            let mut pts: Vec<Vector> = (0..200)
+                .map(|_| {
+                    let d = random_dir(&mut rng);
+                    let r = if rng.random_bool(0.7) {
+                        1.0
+                    } else {
+                        rng.random_range(0.0..1.0)
+                    };
+                    Vector::new(d.x * r * 0.3, d.y * r, d.z * r * (1.0 + shape as f64 * 0.1))
+                })
+                .collect();
+            for i in 0..5 {
+                for j in 0..5 {
+                    pts.push(Vector::new(0.2 * i as f64 - 0.4, 0.2 * j as f64 - 0.4, 2.5));
+                }
+            }
+            let poly = ConvexPolyhedron::from_convex_hull(&pts).unwrap();
+            let hull = Hull::new(&poly);
+            for _ in 0..2000 {
+                let d = random_dir(&mut rng);
+                let full = hull.points()[scan(hull.points(), d)].dot(d);
+                let climbed = hull.support(d).dot(d);
+                assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
+                let from = rng.random_range(0..hull.points().len()) as u32;
+                let climbed = hull.points()[hull.climb(d, from) as usize].dot(d);
+                assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
+            }
+        }
+    }
+
+    #[test]
+    fn separated_cylinders_get_the_exact_distance_or_less() {
+        // Two parallel cylinders of radius 0.05 along y, axes 0.3 apart along x: distance 0.2.
+        let cyl = Convex::of(&SharedShape::cylinder(0.2, 0.05)).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..200 {
+            let shift = rng.random_range(-0.1..0.1);
+            let p1 = Pose::translation(0.0, 0.0, 0.0);
+            let p2 = Pose::translation(0.3, shift, 0.0);
+            let h = contact(&p1, &cyl, &p2, &cyl, 1.0).unwrap();
+            assert!(h.dist <= 0.2 + 1e-12, "{}", h.dist);
+            assert!(h.dist >= 0.2 - 1e-7, "{}", h.dist);
+        }
+    }
+
+    #[test]
+    fn balls_and_capsules_are_cores_grown_by_their_radius() {
+        let ball = Convex::of(&SharedShape::ball(0.1)).unwrap();
+        let cap = Convex::of(&SharedShape::capsule_y(0.5, 0.2)).unwrap();
+        // Ball centre 1 m from the capsule axis, beside the segment: 1 - 0.1 - 0.2.
+        let h = contact(
+            &Pose::translation(1.0, 0.3, 0.0),
+            &ball,
+            &Pose::IDENTITY,
+            &cap,
+            10.0,
+        )
+        .unwrap();
+        assert!((h.dist - 0.7).abs() < 1e-12, "{}", h.dist);
+        assert!((h.pa - Vector::new(0.9, 0.3, 0.0)).length() < 1e-9);
+        assert!((h.pb - Vector::new(0.2, 0.3, 0.0)).length() < 1e-9);
+        assert!((h.n - Vector::new(-1.0, 0.0, 0.0)).length() < 1e-9);
+        // Penetrating by 0.05 beside the segment.
+        let h = contact(
+            &Pose::translation(0.25, 0.0, 0.0),
+            &ball,
+            &Pose::IDENTITY,
+            &cap,
+            10.0,
+        )
+        .unwrap();
+        assert!((h.dist + 0.05).abs() < 1e-9, "{}", h.dist);
+        // Beyond the cutoff.
+        assert!(contact(
+            &Pose::translation(5.0, 0.0, 0.0),
+            &ball,
+            &Pose::IDENTITY,
+            &cap,
+            1.0
+        )
+        .is_none());
+    }
+
+    #[test]
+    fn penetrating_boxes_report_the_support_depth() {
+        let b = Convex::of(&SharedShape::cuboid(0.5, 0.5, 0.5)).unwrap();
+        // Overlap 0.1 along x.
+        let h = contact(
+            &Pose::IDENTITY,
+            &b,
+            &Pose::translation(0.9, 0.2, -0.1),
+            &b,
+            1.0,
+        )
+        .unwrap();
+        assert!((h.dist + 0.1).abs() < 1e-9, "{}", h.dist);
+    }
+}
