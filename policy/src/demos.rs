@@ -18,6 +18,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::env::{Env, SceneSource};
 use crate::environment::{Environment, Outcome};
 use crate::memory::Transition;
 
@@ -88,6 +89,12 @@ pub enum DemoError {
     EnvironmentMismatch { env: usize, demo: usize },
     #[error("the action function returned {found} components, the environment takes {expected}")]
     ActionLength { expected: usize, found: usize },
+    #[error("the environment's scenes do not include the demonstration's scene {scene:?}")]
+    SceneNotInEnvironment { scene: SceneRef },
+    #[error("goal {goal} of the demonstration's scene has no collision-free IK configuration in the environment")]
+    GoalNotUsable { goal: usize },
+    #[error("environment: {message}")]
+    Environment { message: String },
     #[error("{path}: {message}")]
     Io { path: PathBuf, message: String },
     #[error("{path}: not a demonstration file: {message}")]
@@ -104,6 +111,9 @@ impl DemoError {
             DemoError::InvalidStep { .. } => "invalid_step",
             DemoError::EnvironmentMismatch { .. } => "environment_mismatch",
             DemoError::ActionLength { .. } => "action_length",
+            DemoError::SceneNotInEnvironment { .. } => "scene_not_in_environment",
+            DemoError::GoalNotUsable { .. } => "goal_not_usable",
+            DemoError::Environment { .. } => "environment",
             DemoError::Io { .. } => "io",
             DemoError::Format { .. } => "format",
         }
@@ -233,6 +243,58 @@ impl Demonstration {
             transitions,
             outcome,
             planned_steps,
+        })
+    }
+}
+
+impl Demonstration {
+    /// Replays the demonstration in the arm environment: finds its scene among the
+    /// environment's scenes (same generator family and seed and an index below the count, or
+    /// the same scene file path) and its goal among that scene's usable goals, resets the
+    /// environment to them ([`Env::reset_to`]) and steps it with bounded increments from the
+    /// environment's actual joints to each densified waypoint (closed loop, so no drift).
+    pub fn replay_in(&self, env: &mut Env) -> Result<Replay, DemoError> {
+        let index = match (&env.config().scenes, &self.scene) {
+            (
+                SceneSource::Generated {
+                    family,
+                    seed,
+                    count,
+                    ..
+                },
+                SceneRef::Generated {
+                    family: f,
+                    seed: s,
+                    index,
+                },
+            ) if family == f && seed == s && *index < *count as u64 => *index as usize,
+            (SceneSource::Files { paths }, SceneRef::File { path }) => paths
+                .iter()
+                .position(|p| p == path)
+                .ok_or_else(|| DemoError::SceneNotInEnvironment {
+                    scene: self.scene.clone(),
+                })?,
+            _ => {
+                return Err(DemoError::SceneNotInEnvironment {
+                    scene: self.scene.clone(),
+                })
+            }
+        };
+        let env_error = |e: crate::env::EnvError| DemoError::Environment {
+            message: e.to_string(),
+        };
+        // Load the scene to learn which of its goals the environment can use.
+        env.reset_to(index, 0).map_err(env_error)?;
+        let goal = env
+            .scene()
+            .goals
+            .iter()
+            .position(|(g, _)| *g == self.goal)
+            .ok_or(DemoError::GoalNotUsable { goal: self.goal })?;
+        let first = env.reset_to(index, goal).map_err(env_error)?;
+        let steps = per_joint_steps(&env.config().max_joint_step, self.dof())?;
+        self.replay_with(env, first, &steps.clone(), |env, _q, q_next| {
+            bounded_increment(env.joints(), q_next, &steps)
         })
     }
 }
