@@ -8,6 +8,9 @@
 //! ```
 //!
 //! Divide the collected instructions by the count. Names: fk, jacobian, roots, solve, solve_into.
+//! With a third argument `time`, it instead times batches of `count` calls and prints the
+//! fastest and the median batch per call (the fastest batch is the one least disturbed by other
+//! work on a shared machine).
 
 use std::hint::black_box;
 
@@ -83,5 +86,22 @@ fn main() {
     let qs = configs(&chain, 1024, 1);
     let targets: Vec<Isometry3<f64>> = qs.iter().map(|q| chain.tcp_pose(q)).collect();
     let ik = UrIk::new(chain.clone(), IkTolerances::default()).unwrap();
-    run(&what, n, &chain, &ik, &qs, &targets);
+    if args.next().as_deref() == Some("time") {
+        let mut per_call: Vec<f64> = (0..200)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                run(&what, n, &chain, &ik, &qs, &targets);
+                start.elapsed().as_secs_f64() * 1e9 / n as f64
+            })
+            .collect();
+        per_call.sort_by(f64::total_cmp);
+        println!(
+            "{what}: fastest batch {:.1} ns per call, median {:.1} ns ({} batches of {n})",
+            per_call[0],
+            per_call[per_call.len() / 2],
+            per_call.len()
+        );
+    } else {
+        run(&what, n, &chain, &ik, &qs, &targets);
+    }
 }

@@ -6,7 +6,6 @@ use nalgebra::{
 
 use crate::error::{JointsError, ModelError};
 use crate::robot::{Geometry, JointKind, JointLimits, RobotModel};
-use crate::sincos::sin_cos;
 
 /// How an actuated joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -524,10 +523,10 @@ impl ChainJoint {
     }
 
     /// `parent * self.local_pose(q)`, without rotating a zero origin translation.
-    #[inline]
+    #[inline(always)]
     fn pose_after(&self, parent: &Isometry3<f64>, q: f64) -> Isometry3<f64> {
         if self.motion == Motion::Rotation && !self.shifts {
-            let (s, c) = sin_cos(0.5 * q);
+            let (s, c) = (0.5 * q).sin_cos();
             let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
             Isometry3::from_parts(
                 parent.translation,
@@ -543,9 +542,11 @@ impl ChainJoint {
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                // A short sin_cos for small angles (see `sincos.rs`): std's reaches glibc's
-                // general sincos, a third of an FK call.
-                let (s, c) = sin_cos(0.5 * q);
+                // std's sin_cos reaches glibc's sincos, which picks FMA code paths at run time:
+                // faster here than libm's portable sincos (measured: 120 vs 137 ns per FK) and
+                // than a Taylor kernel without FMA (fewer instructions, but slower: 149 vs
+                // 129 ns, the fastest of 200 batches each).
+                let (s, c) = (0.5 * q).sin_cos();
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }

@@ -6,7 +6,6 @@ pub mod ik_solver;
 pub mod numeric_ik;
 pub mod pose;
 pub mod robot;
-mod sincos;
 mod subproblems;
 pub mod ur_ik;
 
