@@ -1,5 +1,6 @@
 //! prophet's planning pipeline: goals to certified, time-parameterised trajectories.
 
+pub mod demonstrations;
 pub mod pipeline;
 pub mod rrt;
 pub mod settings;
