@@ -444,9 +444,14 @@ impl Chain {
         };
         self.joint_frames_into(q, frames);
         let tcp = frames[self.dof()] * self.tcp_in_frame;
-        let mut jac = Matrix6xX::zeros(self.dof());
-        self.point_jacobian_into(frames, self.dof(), &tcp.translation.vector.into(), &mut jac);
-        jac
+        let point = tcp.translation.vector;
+        // Columns written once into a plain allocation (a zeroed matrix cost a calloc, and
+        // zeroing element by element, more than the columns themselves).
+        let mut data = Vec::with_capacity(6 * self.dof());
+        for (j, f) in self.joints.iter().zip(&frames[1..]) {
+            data.extend_from_slice(&j.jacobian_column(f, &point));
+        }
+        Matrix6xX::from_vec(data)
     }
 
     /// The geometric Jacobian (6 x dof) of a point fixed to link `link` (index into
@@ -472,35 +477,42 @@ impl Chain {
         point: &Point3<f64>,
         jac: &mut Matrix6xX<f64>,
     ) {
-        jac.fill(0.0);
-        for (i, j) in self.joints.iter().enumerate().take(frame) {
-            let f = &frames[i + 1];
-            let axis = if j.axis_is_z {
-                // The rotation's third column.
-                let (w, x, y, z) = (f.rotation.w, f.rotation.i, f.rotation.j, f.rotation.k);
-                Vector3::new(
-                    2.0 * (x * z + w * y),
-                    2.0 * (y * z - w * x),
-                    1.0 - 2.0 * (x * x + y * y),
-                )
+        for (i, j) in self.joints.iter().enumerate() {
+            let column = if i < frame {
+                j.jacobian_column(&frames[i + 1], &point.coords)
             } else {
-                f.rotation * j.axis.into_inner()
+                [0.0; 6]
             };
-            match j.motion {
-                Motion::Rotation => {
-                    let lin = axis.cross(&(point.coords - f.translation.vector));
-                    jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
-                    jac.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
-                }
-                Motion::Translation => {
-                    jac.fixed_view_mut::<3, 1>(0, i).copy_from(&axis);
-                }
-            }
+            jac.column_mut(i).copy_from_slice(&column);
         }
     }
 }
 
 impl ChainJoint {
+    /// This joint's column of the geometric Jacobian of a world point, given the joint's frame
+    /// `f` after its motion: (linear velocity; angular velocity) per unit joint velocity.
+    #[inline]
+    fn jacobian_column(&self, f: &Isometry3<f64>, point: &Vector3<f64>) -> [f64; 6] {
+        let axis = if self.axis_is_z {
+            // The rotation's third column.
+            let (w, x, y, z) = (f.rotation.w, f.rotation.i, f.rotation.j, f.rotation.k);
+            Vector3::new(
+                2.0 * (x * z + w * y),
+                2.0 * (y * z - w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            )
+        } else {
+            f.rotation * self.axis.into_inner()
+        };
+        match self.motion {
+            Motion::Rotation => {
+                let lin = axis.cross(&(point - f.translation.vector));
+                [lin.x, lin.y, lin.z, axis.x, axis.y, axis.z]
+            }
+            Motion::Translation => [axis.x, axis.y, axis.z, 0.0, 0.0, 0.0],
+        }
+    }
+
     fn new(
         name: String,
         kind: JointKind,
