@@ -16,7 +16,9 @@
 //! same batch. With replacement keeps a draw O(n) and lets a bank smaller than the batch (early in
 //! training, or a small expert memory) still fill it.
 
-use rand::Rng;
+use rand::{Rng, RngCore};
+
+use crate::environment::Outcome;
 
 /// One environment transition, as the learners and the memories exchange it.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +35,65 @@ pub struct Transition {
     pub terminated: bool,
     /// The TCP reached the goal on this step (`d_t = 1` of the paper; masks PAC's L2).
     pub reached: bool,
+}
+
+impl Transition {
+    /// The transition's fields, borrowed.
+    pub fn as_ref(&self) -> TransitionRef<'_> {
+        TransitionRef {
+            obs: &self.obs,
+            action: &self.action,
+            reward: self.reward,
+            next_obs: &self.next_obs,
+            terminated: self.terminated,
+            reached: self.reached,
+        }
+    }
+}
+
+/// What a training loop needs of its replay memory, so that it can switch between the plain
+/// [`FifoBank`] and EDS's [`DualMemory`](crate::eds::DualMemory) (`--eds`) without knowing
+/// which it holds.
+pub trait ReplayMemory: std::fmt::Debug {
+    /// Stores one of the learner's transitions with the outcome the environment reported for
+    /// it (the dual memory uses the outcome to find the episode's end for its filter).
+    fn store(&mut self, transition: TransitionRef<'_>, outcome: Outcome)
+        -> Result<(), MemoryError>;
+    /// Replaces the batch's rows by `n` rows for training step `step` (environment steps so
+    /// far; the plain bank ignores it, the dual memory splits by eq. 9).
+    fn draw(
+        &self,
+        rng: &mut dyn RngCore,
+        step: u64,
+        n: usize,
+        batch: &mut Batch,
+    ) -> Result<(), MemoryError>;
+    /// Transitions of the learner's own held (`M_L` for the dual memory).
+    fn stored(&self) -> usize;
+}
+
+impl ReplayMemory for FifoBank {
+    fn store(
+        &mut self,
+        transition: TransitionRef<'_>,
+        _outcome: Outcome,
+    ) -> Result<(), MemoryError> {
+        self.push_ref(transition)
+    }
+
+    fn draw(
+        &self,
+        rng: &mut dyn RngCore,
+        _step: u64,
+        n: usize,
+        batch: &mut Batch,
+    ) -> Result<(), MemoryError> {
+        self.sample_into(rng, n, batch)
+    }
+
+    fn stored(&self) -> usize {
+        self.len
+    }
 }
 
 /// A transition borrowed from a bank's storage.
@@ -280,14 +341,7 @@ impl FifoBank {
     /// Errors (and stores nothing) when a field's length differs from the bank's dimensions
     /// (set by the first push) or a value is not finite.
     pub fn push(&mut self, t: Transition) -> Result<(), MemoryError> {
-        self.push_ref(TransitionRef {
-            obs: &t.obs,
-            action: &t.action,
-            reward: t.reward,
-            next_obs: &t.next_obs,
-            terminated: t.terminated,
-            reached: t.reached,
-        })
+        self.push_ref(t.as_ref())
     }
 
     /// [`FifoBank::push`] from borrowed fields (copies them).
@@ -490,6 +544,64 @@ mod tests {
         assert_eq!(bank.get(0).unwrap().to_transition(), tagged(6));
         assert_eq!(bank.get(3).unwrap().to_transition(), tagged(9));
         assert!(bank.get(4).is_none());
+    }
+
+    #[test]
+    fn a_bank_holds_what_a_bounded_queue_holds_under_random_pushes_and_clears() {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        for case in 0..200 {
+            let capacity = rng.random_range(1..20);
+            let mut bank = FifoBank::new(capacity).unwrap();
+            let mut reference = std::collections::VecDeque::new();
+            let mut id = 0;
+            for _ in 0..rng.random_range(0..100) {
+                if rng.random_bool(0.03) {
+                    bank.clear();
+                    reference.clear();
+                    continue;
+                }
+                bank.push(tagged(id)).unwrap();
+                reference.push_back(tagged(id));
+                if reference.len() > capacity {
+                    reference.pop_front();
+                }
+                id += 1;
+            }
+            let held: Vec<Transition> = bank.iter().map(|t| t.to_transition()).collect();
+            assert_eq!(held, Vec::from(reference.clone()), "case {case}");
+            assert_eq!(bank.len(), reference.len());
+            if !bank.is_empty() {
+                let mut batch = Batch::default();
+                bank.sample_into(&mut rng, 50, &mut batch).unwrap();
+                for i in 0..batch.len {
+                    let row = batch.row(i).unwrap().to_transition();
+                    assert!(reference.contains(&row), "case {case}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_plain_bank_as_a_replay_memory_stores_and_draws_like_its_own_methods() {
+        let mut via_trait = FifoBank::new(8).unwrap();
+        let mut direct = FifoBank::new(8).unwrap();
+        for id in 0..12 {
+            let t = tagged(id);
+            ReplayMemory::store(&mut via_trait, t.as_ref(), Outcome::Running).unwrap();
+            direct.push(t).unwrap();
+        }
+        assert_eq!(via_trait.stored(), 8);
+        let mut a = Batch::default();
+        let mut b = Batch::default();
+        let memory: &dyn ReplayMemory = &via_trait;
+        memory
+            .draw(&mut ChaCha8Rng::seed_from_u64(1), 12_345, 30, &mut a)
+            .unwrap();
+        direct
+            .sample_into(&mut ChaCha8Rng::seed_from_u64(1), 30, &mut b)
+            .unwrap();
+        assert_eq!(a, b);
     }
 
     #[test]

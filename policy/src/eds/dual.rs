@@ -24,12 +24,12 @@
 //! paper's loop); it is passed in, not counted here, so a learner that updates every k steps
 //! still follows the paper's schedule in environment steps.
 
-use rand::Rng;
+use rand::{Rng, RngCore};
 
 use super::filter::{Episode, EpisodeRecorder};
 use super::{EdsError, EdsSettings};
 use crate::environment::Outcome;
-use crate::memory::{Batch, FifoBank, MemoryError, Transition};
+use crate::memory::{Batch, FifoBank, MemoryError, ReplayMemory, Transition, TransitionRef};
 
 /// How many rows of a batch come from each memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -115,7 +115,7 @@ impl DualMemory {
     /// Adds expert transitions (a demonstration) to `M_E`.
     pub fn add_expert(&mut self, transitions: &[Transition]) -> Result<(), MemoryError> {
         for t in transitions {
-            self.expert.push(t.clone())?;
+            self.expert.push_ref(t.as_ref())?;
         }
         Ok(())
     }
@@ -128,13 +128,13 @@ impl DualMemory {
         transition: Transition,
         outcome: Outcome,
     ) -> Result<Option<Episode>, MemoryError> {
-        self.exploration.push(transition.clone())?;
+        self.exploration.push_ref(transition.as_ref())?;
         let Some(episode) = self.recorder.record(transition, outcome) else {
             return Ok(None);
         };
         if self.filter_successes && episode.is_successful() {
             for t in &episode.transitions {
-                self.expert.push(t.clone())?;
+                self.expert.push_ref(t.as_ref())?;
             }
             self.filtered += episode.transitions.len() as u64;
             self.filtered_episodes += 1;
@@ -190,6 +190,30 @@ impl DualMemory {
         }
         self.expert.sample_append_into(rng, split.expert, batch)?;
         Ok(split)
+    }
+}
+
+impl ReplayMemory for DualMemory {
+    fn store(
+        &mut self,
+        transition: TransitionRef<'_>,
+        outcome: Outcome,
+    ) -> Result<(), MemoryError> {
+        self.record(transition.to_transition(), outcome).map(|_| ())
+    }
+
+    fn draw(
+        &self,
+        rng: &mut dyn RngCore,
+        step: u64,
+        n: usize,
+        batch: &mut Batch,
+    ) -> Result<(), MemoryError> {
+        self.sample_into(rng, step, n, batch).map(|_| ())
+    }
+
+    fn stored(&self) -> usize {
+        self.exploration.len()
     }
 }
 
@@ -441,6 +465,34 @@ mod tests {
             .unwrap();
         assert!(mem.expert().is_empty());
         assert_eq!(mem.filtered(), (0, 0));
+    }
+
+    #[test]
+    fn the_dual_memory_as_a_replay_memory_filters_and_splits_like_its_own_methods() {
+        let mut via_trait = memory();
+        let mut direct = memory();
+        let script = [
+            Outcome::Running,
+            Outcome::Reached,
+            Outcome::Running,
+            Outcome::Collided,
+        ];
+        for (i, o) in script.into_iter().enumerate() {
+            let t = transition(i as f32, o);
+            ReplayMemory::store(&mut via_trait, t.as_ref(), o).unwrap();
+            direct.record(t, o).unwrap();
+        }
+        assert_eq!(via_trait.stored(), 4);
+        assert_eq!(via_trait.expert().len(), 2);
+        let (mut a, mut b) = (Batch::default(), Batch::default());
+        let m: &dyn ReplayMemory = &via_trait;
+        m.draw(&mut ChaCha8Rng::seed_from_u64(8), 0, 16, &mut a)
+            .unwrap();
+        direct
+            .sample_into(&mut ChaCha8Rng::seed_from_u64(8), 0, 16, &mut b)
+            .unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len, 16);
     }
 
     #[test]
