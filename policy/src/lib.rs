@@ -6,6 +6,7 @@ pub mod demos;
 pub mod eds;
 pub mod env;
 pub mod environment;
+pub mod inference;
 pub mod observation;
 pub mod reward;
 pub mod memory;
