@@ -307,6 +307,17 @@ impl DemonstrationSet {
         }
     }
 
+    /// Replays every demonstration in the arm environment ([`Demonstration::replay_in`]), in
+    /// order. Replays that did not reach the goal are returned too (check
+    /// [`Replay::reached`] before using them as expert data); a demonstration whose scene or goal
+    /// the environment does not hold is an error.
+    pub fn replay_all_in(&self, env: &mut Env) -> Result<Vec<Replay>, DemoError> {
+        self.demonstrations
+            .iter()
+            .map(|d| d.replay_in(env))
+            .collect()
+    }
+
     /// Pretty JSON with a final newline.
     pub fn to_json(&self) -> String {
         let mut s = serde_json::to_string_pretty(self).expect("demonstrations serialise");

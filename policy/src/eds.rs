@@ -13,6 +13,40 @@
 //!
 //! All banks are [`FifoBank`](crate::memory::FifoBank)s with the capacities of [`EdsSettings`].
 //! The readings of the paper made here are listed in `docs/paper-notes.md`, section "EDS".
+//!
+//! # In a training loop
+//! `M_E` starts from the demonstrations (the reached replays of
+//! [`DemonstrationSet::replay_all_in`](crate::demos::DemonstrationSet::replay_all_in)); the loop
+//! stores each transition with its outcome and draws each batch at its step, through
+//! [`ReplayMemory`](crate::memory::ReplayMemory) exactly as it would with a plain bank:
+//!
+//! ```
+//! use prophet_policy::eds::{DualMemory, EdsSettings};
+//! use prophet_policy::memory::{Batch, ReplayMemory, Transition};
+//! use prophet_policy::Outcome;
+//! use rand::SeedableRng;
+//!
+//! let step_to = |x: f32, outcome: Outcome| Transition {
+//!     obs: vec![x, 0.0],
+//!     action: vec![0.5],
+//!     reward: -1.0,
+//!     next_obs: vec![x + 0.1, 0.0],
+//!     terminated: outcome.terminated(),
+//!     reached: outcome == Outcome::Reached,
+//! };
+//! let mut memory = DualMemory::new(&EdsSettings::default())?;
+//! memory.add_expert(&[step_to(0.9, Outcome::Reached)])?; // a one-step "demonstration"
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+//! let mut batch = Batch::default();
+//! for (step, outcome) in [Outcome::Running, Outcome::Running, Outcome::Reached].into_iter().enumerate() {
+//!     memory.store(step_to(step as f32 * 0.1, outcome).as_ref(), outcome)?;
+//!     memory.draw(&mut rng, step as u64, 8, &mut batch)?;
+//! }
+//! // Eq. 9 at t = 2: 4 rows from M_L, 4 from M_E, which now also holds the reached episode.
+//! assert_eq!(batch.len, 8);
+//! assert_eq!(memory.expert().len(), 1 + 3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod dual;
 pub mod filter;

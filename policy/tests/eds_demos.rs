@@ -121,7 +121,10 @@ fn a_demonstration_set_survives_its_file_and_replays_the_same() {
     assert_eq!(back, set);
     let mut a = Env::new(config(), 1).unwrap();
     let mut b = Env::new(config(), 2).unwrap();
-    for (x, y) in set.demonstrations.iter().zip(&back.demonstrations) {
-        assert_eq!(x.replay_in(&mut a).unwrap(), y.replay_in(&mut b).unwrap());
+    let replays = set.replay_all_in(&mut a).unwrap();
+    assert_eq!(replays.len(), SCENES);
+    for (x, y) in replays.iter().zip(&back.demonstrations) {
+        assert_eq!(*x, y.replay_in(&mut b).unwrap());
+        assert!(x.reached());
     }
 }
