@@ -2,6 +2,7 @@
 
 pub mod demonstrations;
 pub mod pipeline;
+pub mod policy_source;
 pub mod rrt;
 pub mod settings;
 pub mod timing;

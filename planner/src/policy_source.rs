@@ -1,0 +1,258 @@
+//! The learned policy as a path source: the trained actor (backend-free inference, no libtorch)
+//! is rolled out from the start towards the candidates' goal, with the observation the training
+//! environment builds (`prophet_policy::observation::Observer`, the same code), and its
+//! waypoints are handed to the planner uncertified: the planner certifies them and repairs
+//! what fails.
+//!
+//! # Rollout
+//! Candidates are grouped by goal (in the planner's ranking: the goal of the nearest candidate
+//! first). For each goal: its TCP pose is the forward kinematics of its first candidate, and
+//! the joint offset in the observation is to the nearest of that goal's candidates, as in
+//! training. Each step applies the actor's action scaled by the trained `max_joint_step`,
+//! clamped to the joint limits, and stops the goal
+//! - with failure on a collision (clearance below the trained `collision_margin`, as in
+//!   training), after the trained step limit, or at the deadline;
+//! - with success when the TCP is within the trained tolerances of the goal **and** the nearest
+//!   candidate is within [`PolicySourceSettings::snap_tolerance`] (max-norm, rad): the last
+//!   waypoint is then replaced by that candidate's configuration, so that the path ends exactly
+//!   on a candidate.
+
+use std::path::Path;
+use std::time::Instant;
+
+use prophet_policy::env::EnvConfig;
+use prophet_policy::inference::{Actor, InferenceError, Scratch};
+use prophet_policy::observation::{GoalConfigurations, Observer};
+
+use crate::pipeline::{Candidate, Context, FoundPath, PathSource};
+
+/// How the policy is rolled out (the trained environment's action scale, tolerances and step
+/// limit, plus the snap distance).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicySourceSettings {
+    /// The environment the actor was trained in (observation scales, `max_joint_step`,
+    /// `max_steps`, tolerances, `collision_margin`); its scene source is not used.
+    pub env: EnvConfig,
+    /// Largest joint distance (max-norm, rad) from the rollout's last configuration to the
+    /// candidate it snaps to (default 0.2).
+    pub snap_tolerance: f64,
+}
+
+impl Default for PolicySourceSettings {
+    fn default() -> Self {
+        PolicySourceSettings {
+            env: EnvConfig::default(),
+            snap_tolerance: 0.2,
+        }
+    }
+}
+
+impl PolicySourceSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        self.env.validate().map_err(|e| e.to_string())?;
+        if !(self.snap_tolerance.is_finite() && self.snap_tolerance >= 0.0) {
+            return Err(format!(
+                "snap_tolerance = {} must be finite and >= 0",
+                self.snap_tolerance
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a policy source could not be built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PolicySourceError {
+    #[error("policy checkpoint: {0}")]
+    Checkpoint(#[from] InferenceError),
+    #[error("invalid policy source settings: {0}")]
+    InvalidSettings(String),
+    #[error("the actor takes {actor} observations, the environment builds {env} for this robot")]
+    ObservationMismatch { actor: usize, env: usize },
+}
+
+impl PolicySourceError {
+    /// A short machine-readable name of the error kind.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PolicySourceError::Checkpoint(e) => e.kind(),
+            PolicySourceError::InvalidSettings(_) => "invalid_settings",
+            PolicySourceError::ObservationMismatch { .. } => "observation_mismatch",
+        }
+    }
+}
+
+/// A trained actor as the planner's first path source. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct PolicySource {
+    actor: Actor,
+    settings: PolicySourceSettings,
+}
+
+impl PolicySource {
+    /// A source of `actor` rolled out with `settings`.
+    pub fn new(actor: Actor, settings: PolicySourceSettings) -> Result<Self, PolicySourceError> {
+        settings
+            .validate()
+            .map_err(PolicySourceError::InvalidSettings)?;
+        Ok(PolicySource { actor, settings })
+    }
+
+    /// Loads a checkpoint (directory with `policy.safetensors` and `policy.json`, or the
+    /// safetensors file) and rolls it out with the environment its manifest names (the default
+    /// environment when the manifest has none).
+    pub fn load(path: &Path) -> Result<Self, PolicySourceError> {
+        let (actor, manifest) = Actor::load(path)?;
+        let settings = PolicySourceSettings {
+            env: manifest.env.unwrap_or_default(),
+            ..PolicySourceSettings::default()
+        };
+        Self::new(actor, settings)
+    }
+
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    pub fn settings(&self) -> &PolicySourceSettings {
+        &self.settings
+    }
+
+    /// Rolls the policy out towards one goal; the path (start first, snapped candidate last)
+    /// and the index of that candidate in `candidates`.
+    fn rollout(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        goal: &GoalConfigurations,
+        indices: &[usize],
+        deadline: Instant,
+        observer: &mut Observer,
+    ) -> Option<(Vec<Vec<f64>>, usize)> {
+        let world = ctx.world;
+        let env = &self.settings.env;
+        let dof = world.dof();
+        let (lower, upper) = world.limits();
+        let step: Vec<f64> = (0..dof)
+            .map(|i| env.max_joint_step[if env.max_joint_step.len() == 1 { 0 } else { i }])
+            .collect();
+        let mut q = start.to_vec();
+        let mut previous = vec![0.0f32; dof];
+        let mut action = vec![0.0f32; dof];
+        let mut observation = Vec::with_capacity(self.actor.observation_dim());
+        let mut scratch = Scratch::default();
+        let mut path = vec![q.clone()];
+        observer.observe(world, &q, goal, &previous, &mut observation);
+        for _ in 0..env.max_steps {
+            if Instant::now() >= deadline {
+                return None;
+            }
+            self.actor.act_with(&observation, &mut action, &mut scratch);
+            for i in 0..dof {
+                let a = if action[i].is_nan() {
+                    0.0
+                } else {
+                    action[i].clamp(-1.0, 1.0)
+                };
+                previous[i] = a;
+                q[i] = (q[i] + a as f64 * step[i]).clamp(lower[i], upper[i]);
+            }
+            let m = observer.observe(world, &q, goal, &previous, &mut observation);
+            if m.min_obstacle_distance < env.collision_margin
+                || !world.is_valid(&q, env.collision_margin)
+            {
+                return None;
+            }
+            if path.last().is_some_and(|p| p != &q) {
+                path.push(q.clone());
+            }
+            if m.position_error <= env.position_tolerance
+                && m.rotation_error <= env.orientation_tolerance
+            {
+                let target = &goal.configurations[m.nearest];
+                let gap = target
+                    .iter()
+                    .zip(&q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                if gap > self.settings.snap_tolerance {
+                    // At the pose on a configuration no candidate is near: not a path the
+                    // planner can use.
+                    return None;
+                }
+                if path.len() > 1 {
+                    path.pop();
+                }
+                path.push(target.clone());
+                return Some((path, indices[m.nearest]));
+            }
+        }
+        None
+    }
+}
+
+impl PathSource for PolicySource {
+    fn name(&self) -> &'static str {
+        "policy"
+    }
+
+    fn find(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        candidates: &[Candidate],
+        deadline: Instant,
+    ) -> Option<FoundPath> {
+        let world = ctx.world;
+        let mut observer = Observer::new(self.settings.env.observation);
+        let expected = prophet_policy::observation::observation_dim(
+            world.dof(),
+            observer.feature_bodies(world),
+        );
+        let steps = self.settings.env.max_joint_step.len();
+        if expected != self.actor.observation_dim()
+            || world.dof() != self.actor.action_dim()
+            || (steps != 1 && steps != world.dof())
+        {
+            tracing::warn!(
+                actor_observations = self.actor.observation_dim(),
+                env_observations = expected,
+                "policy source skipped: the actor does not fit this robot"
+            );
+            return None;
+        }
+        // Goals in the order of their best-ranked candidate.
+        let mut goals: Vec<usize> = Vec::new();
+        for c in candidates {
+            if !goals.contains(&c.goal) {
+                goals.push(c.goal);
+            }
+        }
+        for g in goals {
+            let indices: Vec<usize> = (0..candidates.len())
+                .filter(|&i| candidates[i].goal == g)
+                .collect();
+            let configurations: Vec<Vec<f64>> =
+                indices.iter().map(|&i| candidates[i].q.clone()).collect();
+            let goal = GoalConfigurations {
+                pose: world.chain().tcp_pose(&configurations[0]),
+                configurations,
+            };
+            if let Some((path, candidate)) =
+                self.rollout(ctx, start, &goal, &indices, deadline, &mut observer)
+            {
+                return Some(FoundPath {
+                    path,
+                    candidate,
+                    repaired: false,
+                    certified: false,
+                });
+            }
+            if Instant::now() >= deadline {
+                break;
+            }
+        }
+        None
+    }
+}

@@ -1,0 +1,348 @@
+//! The learned-policy path source with policies whose behaviour is known without training: a
+//! two-layer network wired to read the observation's joint offset to the nearest IK goal and
+//! move each joint towards it (`a_i = tanh((g_i - q_i) / step)`), a network that never moves,
+//! and one that drives the arm into the table. The first is checked against an independent
+//! rollout of the same control law computed here in f64, and through the whole planner.
+
+use std::time::{Duration, Instant};
+
+use prophet_ik::{IkSolver, IkTolerances, UrIk};
+use prophet_planner::pipeline::{Candidate, Context, PathSource};
+use prophet_planner::policy_source::{PolicySource, PolicySourceSettings};
+use prophet_planner::{PlanStatus, Planner, PlannerSettings};
+use prophet_policy::env::EnvConfig;
+use prophet_policy::inference::{Actor, Dense};
+use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
+use prophet_safety::scene::GoalTarget;
+use prophet_safety::{CollisionWorld, Scene};
+
+const DOF: usize = 6;
+/// UR10 with the generated gripper: 6 joints, 10 feature bodies.
+const OBS: usize = 64;
+/// Where the joint offset to the nearest IK goal starts in the observation.
+const OFFSET: usize = DOF + 6;
+const STEP: f64 = 0.05;
+
+/// Generated table scene `index` with its clutter removed (the table only).
+fn table_scene(index: u64) -> Scene {
+    let dir = default_urdf().parent().unwrap().to_path_buf();
+    let mut g = generate(
+        Family::TableLow,
+        21,
+        index,
+        &dir,
+        &GeneratorSettings::default(),
+    )
+    .unwrap();
+    g.scene.obstacles.truncate(g.meta.fixtures);
+    Scene::from_str(&g.scene_json(), &dir.join("t.json")).unwrap()
+}
+
+/// The planner's candidates, built here: collision-free IK solutions of every pose goal,
+/// nearest to the start first.
+fn candidates(scene: &Scene, world: &CollisionWorld) -> Vec<Candidate> {
+    let ik = UrIk::new(scene.chain.clone(), IkTolerances::default()).unwrap();
+    let mut out = Vec::new();
+    for (g, goal) in scene.goals.iter().enumerate() {
+        let GoalTarget::Pose(pose) = &goal.target else {
+            continue;
+        };
+        if let Ok(s) = ik.solve(pose, Some(&scene.start)) {
+            for q in s.iter().filter(|q| world.is_valid(q, scene.clearance)) {
+                out.push(Candidate {
+                    goal: g,
+                    q: q.to_vec(),
+                    approach: Vec::new(),
+                });
+            }
+        }
+    }
+    let d = |q: &[f64]| {
+        q.iter()
+            .zip(&scene.start)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+    };
+    out.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
+    out
+}
+
+/// `a_i = tanh(out_scale * (h_2i - h_2i+1))` with `h_2i = relu(offset_i)`,
+/// `h_2i+1 = relu(-offset_i)`: with the offset scaled by 1/pi, `out_scale = pi / STEP` gives
+/// `a_i = tanh((g_i - q_i) / STEP)`. `bias` is added to every output.
+fn seeking_actor(out_scale: f32, bias: [f32; DOF]) -> Actor {
+    let mut w0 = vec![0.0f32; 2 * DOF * OBS];
+    for i in 0..DOF {
+        w0[(2 * i) * OBS + OFFSET + i] = 1.0;
+        w0[(2 * i + 1) * OBS + OFFSET + i] = -1.0;
+    }
+    let mut w1 = vec![0.0f32; DOF * 2 * DOF];
+    for i in 0..DOF {
+        w1[i * 2 * DOF + 2 * i] = out_scale;
+        w1[i * 2 * DOF + 2 * i + 1] = -out_scale;
+    }
+    Actor::new(vec![
+        Dense::from_rows(OBS, 2 * DOF, &w0, &[0.0; 2 * DOF]),
+        Dense::from_rows(2 * DOF, DOF, &w1, &bias),
+    ])
+}
+
+fn source(actor: Actor) -> PolicySource {
+    PolicySource::new(actor, PolicySourceSettings::default()).unwrap()
+}
+
+/// The control law rolled out here in f64, independently of the observation code: the path,
+/// or None on a collision or after 300 steps.
+fn reference_rollout(
+    world: &CollisionWorld,
+    start: &[f64],
+    goal_q: &[Vec<f64>],
+) -> Option<(Vec<Vec<f64>>, usize)> {
+    let chain = world.chain();
+    let pose = chain.tcp_pose(&goal_q[0]);
+    let (lo, hi) = world.limits();
+    let mut q = start.to_vec();
+    let mut path = vec![q.clone()];
+    for _ in 0..300 {
+        let d = |c: &Vec<f64>| c.iter().zip(&q).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        let nearest = (0..goal_q.len())
+            .min_by(|&a, &b| d(&goal_q[a]).total_cmp(&d(&goal_q[b])))
+            .unwrap();
+        let g = &goal_q[nearest];
+        for i in 0..DOF {
+            q[i] = (q[i] + STEP * ((g[i] - q[i]) / STEP).tanh()).clamp(lo[i], hi[i]);
+        }
+        if world.clearance(&q).distance < 0.0 {
+            return None;
+        }
+        path.push(q.clone());
+        let tcp = chain.tcp_pose(&q);
+        let dp = (tcp.translation.vector - pose.translation.vector).norm();
+        if dp <= 0.02 && tcp.rotation.angle_to(&pose.rotation) <= 0.1 {
+            let d = |c: &Vec<f64>| c.iter().zip(&q).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+            let nearest = (0..goal_q.len())
+                .min_by(|&a, &b| d(&goal_q[a]).total_cmp(&d(&goal_q[b])))
+                .unwrap();
+            path.pop();
+            path.push(goal_q[nearest].clone());
+            return Some((path, nearest));
+        }
+    }
+    None
+}
+
+fn far_deadline() -> Instant {
+    Instant::now() + Duration::from_secs(30)
+}
+
+#[test]
+fn the_policy_path_follows_the_policy_and_ends_exactly_on_a_candidate() {
+    let source = source(seeking_actor(
+        std::f32::consts::PI / STEP as f32,
+        [0.0; DOF],
+    ));
+    let settings = PlannerSettings::default();
+    let mut found = 0;
+    for index in 0..6 {
+        let scene = table_scene(index);
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        assert!(!cands.is_empty());
+        let ctx = Context {
+            world: &world,
+            margin: scene.clearance,
+            settings: &settings,
+        };
+        // The source tries the first-ranked goal first: the reference does the same.
+        let first_goal = cands[0].goal;
+        let goal_indices: Vec<usize> = (0..cands.len())
+            .filter(|&i| cands[i].goal == first_goal)
+            .collect();
+        let goal_q: Vec<Vec<f64>> = goal_indices.iter().map(|&i| cands[i].q.clone()).collect();
+        let reference = reference_rollout(&world, &scene.start, &goal_q);
+        let got = source.find(&ctx, &scene.start, &cands, far_deadline());
+        match (&reference, &got) {
+            (Some((path, nearest)), Some(f)) => {
+                found += 1;
+                assert!(!f.certified && !f.repaired);
+                assert_eq!(f.candidate, goal_indices[*nearest], "scene {index}");
+                assert_eq!(f.path.len(), path.len(), "scene {index}");
+                assert_eq!(f.path[0], scene.start);
+                assert_eq!(
+                    f.path.last().unwrap(),
+                    &cands[f.candidate].q,
+                    "ends exactly on the candidate"
+                );
+                for (a, b) in f.path.iter().zip(path) {
+                    for (x, y) in a.iter().zip(b) {
+                        assert!((x - y).abs() < 1e-4, "scene {index}: {x} vs {y}");
+                    }
+                }
+                // Every step but the snap is a bounded increment; the snap is short.
+                for (k, w) in f.path.windows(2).enumerate() {
+                    let m = w[0]
+                        .iter()
+                        .zip(&w[1])
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    if k + 2 < f.path.len() {
+                        assert!(m <= STEP + 1e-9, "step {k}: {m}");
+                    } else {
+                        assert!(m <= 0.2, "snap {m}");
+                    }
+                }
+            }
+            // The first goal fails in both; the source may still find another goal's path.
+            (None, Some(f)) => assert_ne!(cands[f.candidate].goal, first_goal, "scene {index}"),
+            (None, None) => {}
+            (Some(_), None) => panic!("scene {index}: the reference reached, the source did not"),
+        }
+    }
+    assert!(found >= 3, "only {found} of 6 table scenes reached");
+}
+
+#[test]
+fn a_policy_that_never_moves_finds_nothing() {
+    let source = source(seeking_actor(0.0, [0.0; DOF]));
+    let scene = table_scene(0);
+    let world = CollisionWorld::from_scene(&scene).unwrap();
+    let cands = candidates(&scene, &world);
+    let settings = PlannerSettings::default();
+    let ctx = Context {
+        world: &world,
+        margin: scene.clearance,
+        settings: &settings,
+    };
+    assert_eq!(
+        source.find(&ctx, &scene.start, &cands, far_deadline()),
+        None
+    );
+}
+
+#[test]
+fn a_policy_that_drives_into_the_table_finds_nothing() {
+    // Shoulder lift and elbow pushed down at full speed whatever the observation.
+    let source = source(seeking_actor(0.0, [0.0, 10.0, 10.0, 0.0, 0.0, 0.0]));
+    let scene = table_scene(1);
+    let world = CollisionWorld::from_scene(&scene).unwrap();
+    let cands = candidates(&scene, &world);
+    let settings = PlannerSettings::default();
+    let ctx = Context {
+        world: &world,
+        margin: scene.clearance,
+        settings: &settings,
+    };
+    assert_eq!(
+        source.find(&ctx, &scene.start, &cands, far_deadline()),
+        None
+    );
+}
+
+#[test]
+fn an_actor_of_another_robot_is_skipped() {
+    let w = vec![0.0f32; 10 * 6];
+    let source = source(Actor::new(vec![Dense::from_rows(10, 6, &w, &[0.0; 6])]));
+    let scene = table_scene(0);
+    let world = CollisionWorld::from_scene(&scene).unwrap();
+    let cands = candidates(&scene, &world);
+    let settings = PlannerSettings::default();
+    let ctx = Context {
+        world: &world,
+        margin: scene.clearance,
+        settings: &settings,
+    };
+    assert_eq!(
+        source.find(&ctx, &scene.start, &cands, far_deadline()),
+        None
+    );
+}
+
+#[test]
+fn the_planner_takes_the_policy_path_when_the_policy_source_comes_first() {
+    let actor = seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]);
+    // Through a checkpoint directory, as `prophet plan` will load it.
+    let dir = std::env::temp_dir().join(format!("prophet-policy-source-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    write_checkpoint(&dir, &actor);
+    let loaded = PolicySource::load(&dir).unwrap();
+    assert_eq!(loaded.actor(), &actor);
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    let mut solved = 0;
+    for index in 0..6 {
+        let scene = table_scene(index);
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        let first_goal = cands[0].goal;
+        let goal_q: Vec<Vec<f64>> = cands
+            .iter()
+            .filter(|c| c.goal == first_goal)
+            .map(|c| c.q.clone())
+            .collect();
+        if reference_rollout(&world, &scene.start, &goal_q).is_none() {
+            continue;
+        }
+        let planner = Planner::new(&scene.chain, PlannerSettings::default())
+            .unwrap()
+            .with_first_source(Box::new(loaded.clone()));
+        let result = planner
+            .plan(&world, &scene.start, &scene.goals, scene.clearance)
+            .unwrap();
+        assert_eq!(result.status, PlanStatus::Solved, "scene {index}");
+        let source = result.source.unwrap();
+        assert!(source.starts_with("policy"), "scene {index}: {source}");
+        solved += 1;
+    }
+    assert!(solved >= 3, "only {solved} scenes");
+}
+
+/// A checkpoint in the agreed layout, written with the safetensors crate directly.
+fn write_checkpoint(dir: &std::path::Path, actor: &Actor) {
+    use safetensors::tensor::TensorView;
+    // Rebuild PyTorch-layout arrays from the known wiring (the Actor keeps its own layout).
+    let rebuilt = seeking_arrays(std::f32::consts::PI / STEP as f32);
+    let bytes: Vec<Vec<u8>> = rebuilt
+        .iter()
+        .map(|(_, _, d)| d.iter().flat_map(|v| v.to_le_bytes()).collect())
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = rebuilt
+        .iter()
+        .zip(&bytes)
+        .map(|((n, s, _), b)| {
+            (
+                n.clone(),
+                TensorView::new(safetensors::Dtype::F32, s.clone(), b).unwrap(),
+            )
+        })
+        .collect();
+    std::fs::write(
+        dir.join("policy.safetensors"),
+        safetensors::serialize(views, None::<std::collections::HashMap<String, String>>).unwrap(),
+    )
+    .unwrap();
+    let manifest = serde_json::json!({
+        "observation_dim": actor.observation_dim(), "action_dim": actor.action_dim(),
+        "hidden": actor.hidden(), "env": EnvConfig::default(), "algo": "hand-wired",
+        "seed": 0, "steps": 0
+    });
+    std::fs::write(dir.join("policy.json"), manifest.to_string()).unwrap();
+}
+
+fn seeking_arrays(out_scale: f32) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+    let mut w0 = vec![0.0f32; 2 * DOF * OBS];
+    for i in 0..DOF {
+        w0[(2 * i) * OBS + OFFSET + i] = 1.0;
+        w0[(2 * i + 1) * OBS + OFFSET + i] = -1.0;
+    }
+    let mut w1 = vec![0.0f32; DOF * 2 * DOF];
+    for i in 0..DOF {
+        w1[i * 2 * DOF + 2 * i] = out_scale;
+        w1[i * 2 * DOF + 2 * i + 1] = -out_scale;
+    }
+    vec![
+        ("actor.0.weight".into(), vec![2 * DOF, OBS], w0),
+        ("actor.0.bias".into(), vec![2 * DOF], vec![0.0; 2 * DOF]),
+        ("actor.1.weight".into(), vec![DOF, 2 * DOF], w1),
+        ("actor.1.bias".into(), vec![DOF], vec![0.0; DOF]),
+    ]
+}
