@@ -9,7 +9,8 @@
 //! - [`xgail`]: the xGAIL amplification: a discriminator `D(s, a)` between `M_E` and the generated
 //!   memory `M_G`, a generator trained on the GAIL reward, and the flow of the generator's
 //!   successful rollouts from `M_G` to `M_E`. The networks are traits ([`Discriminator`],
-//!   [`Generator`]) so the tch networks of the learners plug in.
+//!   [`Generator`]) so the tch networks of the learners plug in; [`logistic`] is a plain-Rust
+//!   logistic-regression discriminator for tests and small problems.
 //!
 //! All banks are [`FifoBank`](crate::memory::FifoBank)s with the capacities of [`EdsSettings`].
 //! The readings of the paper made here are listed in `docs/paper-notes.md`, section "EDS".
@@ -50,10 +51,12 @@
 
 pub mod dual;
 pub mod filter;
+pub mod logistic;
 pub mod xgail;
 
 pub use dual::{dual_split, DualMemory, DualSplit};
 pub use filter::{Episode, EpisodeRecorder};
+pub use logistic::LogisticDiscriminator;
 pub use xgail::{gail_reward, Discriminator, GailReward, Generator, RoundReport, XGail};
 
 use crate::memory::MemoryError;

@@ -354,3 +354,65 @@ fn without_expert_data_the_discriminator_and_generator_wait() {
     assert_eq!(xgail.generated().len(), 10);
     assert_eq!(discriminator.updates, 0);
 }
+
+#[test]
+fn with_a_learning_discriminator_the_gail_reward_comes_to_favour_the_experts_actions() {
+    use prophet_policy::eds::LogisticDiscriminator;
+    let log = Rc::new(RefCell::new(Vec::new()));
+    let mut env = Line {
+        x: 0.0,
+        t: 0,
+        log,
+        last_obs: vec![],
+    };
+    // Half right, half left: generated pairs carry both actions, the expert only +1.
+    let mut generator = Scripted {
+        rng: ChaCha8Rng::seed_from_u64(8),
+        p: 0.5,
+        updates: vec![],
+    };
+    let mut discriminator = LogisticDiscriminator::new(2, 1);
+    let mut expert = FifoBank::new(10_000).unwrap();
+    for t in demonstration() {
+        expert.push(t).unwrap();
+    }
+    let mut xgail = XGail::new(&settings(20)).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut losses = Vec::new();
+    for _ in 0..100 {
+        let report = xgail
+            .round(
+                &mut env,
+                &mut discriminator,
+                &mut generator,
+                &mut expert,
+                &mut rng,
+            )
+            .unwrap();
+        losses.push(report.discriminator_loss.unwrap());
+    }
+    assert!((losses[0] - std::f32::consts::LN_2).abs() < 1e-6);
+    let late = losses[90..].iter().sum::<f32>() / 10.0;
+    assert!(late < losses[0] * 0.9, "{} -> {late}", losses[0]);
+    let pair = |a: f32| {
+        let mut b = Batch::new(2, 1);
+        b.push_row(prophet_policy::memory::TransitionRef {
+            obs: &[0.25, 1.0 / 12.0],
+            action: &[a],
+            reward: 0.0,
+            next_obs: &[0.5, 2.0 / 12.0],
+            terminated: false,
+            reached: false,
+        })
+        .unwrap();
+        let mut p = Vec::new();
+        discriminator.expert_probability(&b, &mut p);
+        gail_reward(GailReward::LogitDifference, p[0])
+    };
+    assert!(
+        pair(1.0) > 0.0 && pair(-1.0) < 0.0,
+        "{} {}",
+        pair(1.0),
+        pair(-1.0)
+    );
+}
