@@ -139,7 +139,9 @@ mod tests {
         assert!((f64::from(loss) - std::f64::consts::LN_2).abs() < 1e-7);
         // The first step moves the weights along the analytic gradient:
         // dL/dw = mean((p - y) x) with p = 1/2.
-        let expected_action_weight = -0.5 * ((0.5 - 1.0) * (1.0 + 0.8) + 0.5 * -1.0) / 3.0;
+        let (actions, labels) = ([1.0, 0.8, -1.0], [1.0, 1.0, 0.0]);
+        let grad: f64 = actions.iter().zip(labels).map(|(a, y)| (0.5 - y) * a).sum();
+        let expected_action_weight = -0.5 * grad / 3.0;
         assert!((d.weights[2] - expected_action_weight).abs() < 1e-7);
     }
 
