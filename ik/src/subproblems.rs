@@ -80,7 +80,7 @@ pub(crate) fn sp1_perp(k: &Vector3<f64>, pp: &Vector3<f64>, qp: &Vector3<f64>) -
     if pp.norm_squared() < DEGENERATE * DEGENERATE || qp.norm_squared() < DEGENERATE * DEGENERATE {
         return None;
     }
-    Some(libm::atan2(k.dot(&pp.cross(qp)), pp.dot(qp)))
+    Some(atan2(k.dot(&pp.cross(qp)), pp.dot(qp)))
 }
 
 /// [`sp1`] with the cosine and sine of the angle as well.
@@ -102,7 +102,7 @@ pub(crate) fn sp1_root_perp(
     let (y, x) = (k.dot(&pp.cross(qp)), pp.dot(qp));
     let r = (x * x + y * y).sqrt();
     Some(Root {
-        t: libm::atan2(y, x),
+        t: atan2(y, x),
         c: x / r,
         s: y / r,
     })
@@ -140,7 +140,7 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     if r < DEGENERATE {
         return Sp4::Degenerate;
     }
-    sp4_phase(libm::atan2(b, a), a / r, b / r, (d - c) / r)
+    sp4_phase(atan2(b, a), a / r, b / r, (d - c) / r)
 }
 
 /// Subproblem 4 written `cos(t - phi) = cos_alpha`, for `phi` with cosine `c_phi` and sine
@@ -172,6 +172,67 @@ pub(crate) fn sp4_phase(phi: f64, c_phi: f64, s_phi: f64, cos_alpha: f64) -> Sp4
     };
     Sp4::Two([plus, minus], distinct)
 }
+
+/// `atan2(y, x)` in [-pi, pi], within about 2 ulp of libm's: the ratio of the smaller to the
+/// larger magnitude `t` in [0, 1] is reduced by the nearest breakpoint `b = k / 8`
+/// (`atan t = atan b + atan u`, `u = (t - b) / (1 + t b)`, `|u| <= 1/16`, `t - b` exact by
+/// Sterbenz's lemma), and `atan u` is its Taylor series to `u^15` (truncation below 2^-68
+/// relative). Fewer and more predictable branches than libm's five-way range split (the
+/// goals' angles are random). Non-finite or all-zero arguments go to libm.
+#[inline]
+pub(crate) fn atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    if !(ax < f64::INFINITY && ay < f64::INFINITY) || (ax == 0.0 && ay == 0.0) {
+        return libm::atan2(y, x);
+    }
+    let swap = ay > ax;
+    let t = ax.min(ay) / ax.max(ay);
+    let k = (t * 8.0 + 0.5) as usize;
+    let b = k as f64 * 0.125;
+    let u = (t - b) / (1.0 + t * b);
+    let z = u * u;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let poly = (-1.0 / 3.0 + z * (1.0 / 5.0))
+        + z2 * (-1.0 / 7.0 + z * (1.0 / 9.0))
+        + z4 * ((-1.0 / 11.0 + z * (1.0 / 13.0)) + z2 * (-1.0 / 15.0));
+    let mut a = ATAN_EIGHTHS[k] + (u + (u * z * poly + ATAN_EIGHTHS_LO[k]));
+    // pi/2 -+ a for |y| > |x| (pi - (pi/2 - a) = pi/2 + a when x < 0), else a or pi - a; each
+    // with the rest of the constant below an f64 added last.
+    let negative_x = x.is_sign_negative();
+    if swap {
+        let a_signed = if negative_x { a } else { -a };
+        a = (FRAC_PI_2 + a_signed) + 6.123233995736766e-17;
+    } else if negative_x {
+        a = (PI - a) + 1.2246467991473532e-16;
+    }
+    a.copysign(y)
+}
+
+/// `atan(k / 8)` for k = 0..8, and the rest of each below an f64 (computed to 60 digits).
+const ATAN_EIGHTHS: [f64; 9] = [
+    0.0,
+    0.12435499454676144,
+    0.24497866312686414,
+    0.35877067027057225,
+    0.4636476090008061,
+    0.5585993153435624,
+    0.6435011087932844,
+    0.7188299996216245,
+    std::f64::consts::FRAC_PI_4,
+];
+const ATAN_EIGHTHS_LO: [f64; 9] = [
+    0.0,
+    -3.1253241424539383e-18,
+    1.0698755618734451e-17,
+    -2.4623815582638635e-17,
+    2.2698777452961687e-17,
+    -5.4556305485916264e-18,
+    1.5834785051444286e-17,
+    -2.1478388444456983e-17,
+    3.061616997868383e-17,
+];
 
 /// Wraps an angle into (-pi, pi]. Subproblem angles are sums of a few atan2 values, so a loop
 /// of subtractions is exact and cheaper than `rem_euclid` (an fmod call).
@@ -256,6 +317,43 @@ mod tests {
             let p = unit(&mut rng);
             assert!((rotate(&k, t.cos(), t.sin(), &p) - reference * p).amax() < 1e-14);
             assert!((Spin::new(&k, &p).at(t.cos(), t.sin()) - reference * p).amax() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn atan2_agrees_with_libm_to_a_few_ulp_in_every_quadrant() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut worst: f64 = 0.0;
+        for i in 0..1_000_000 {
+            let scale = [1.0, 1e-9, 1e6][i % 3];
+            let (y, x): (f64, f64) = (
+                rng.random_range(-1.0..1.0) * scale,
+                rng.random_range(-1.0..1.0) * scale,
+            );
+            let (got, want) = (atan2(y, x), libm::atan2(y, x));
+            worst = worst.max((got - want).abs() / want.abs().max(1e-300));
+        }
+        assert!(
+            worst < 5e-16,
+            "worst relative difference from libm {worst:e}"
+        );
+        for (y, x) in [
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, -0.0),
+            (1.0, 1.0),
+            (-1.0, -1.0),
+            (0.0, 0.0),
+            (f64::NAN, 1.0),
+            (f64::INFINITY, 1.0),
+        ] {
+            let (got, want) = (atan2(y, x), libm::atan2(y, x));
+            assert!(
+                got == want || (got.is_nan() && want.is_nan()) || (got - want).abs() <= 2.3e-16,
+                "atan2({y}, {x}) = {got}, libm {want}"
+            );
         }
     }
 
