@@ -6,8 +6,11 @@
 //! is data ([`prophet_policy::demos::DemonstrationSet`]): `prophet train` makes it here and hands
 //! it to the trainer, so `prophet-policy` never depends on this crate.
 //!
-//! Scenes `first_index, first_index + 1, ...` of the family are planned in order until `count`
-//! demonstrations are made or `max_scenes` scenes were tried. A scene gives no demonstration when
+//! The scenes ([`DemoScenes`]: generated scenes `first_index, first_index + 1, ...` of a family,
+//! or scene files) are planned in order until `count` demonstrations are made or the scenes run
+//! out (`max_scenes` for generated ones). [`DemonstrationSettings::for_env`] takes the scenes,
+//! joint step and step limit of an environment configuration, so that every demonstration
+//! replays in that environment. A scene gives no demonstration when
 //! the planner finds no certified path within its time limit, or when the path needs more
 //! environment steps than the episode allows (`max_steps` steps of at most `max_joint_step` per
 //! joint: the replay would be truncated before the goal).
@@ -15,27 +18,39 @@
 use std::path::PathBuf;
 
 use prophet_policy::demos::{densify, Demonstration, DemonstrationSet, SceneRef};
+use prophet_policy::env::{EnvConfig, SceneSource};
 use prophet_safety::generate::{default_urdf, generate, Family, GenerateError, GeneratorSettings};
 use prophet_safety::{CollisionWorld, Scene};
 
 use crate::pipeline::{PlanStatus, Planner};
 use crate::settings::PlannerSettings;
 
+/// Which scenes demonstrations are planned in.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DemoScenes {
+    /// Generated scenes `first_index, first_index + 1, ...` of a family from `seed`, at most
+    /// `max_scenes` of them, each with its clutter cut to `max_clutter` obstacles when given
+    /// (as the environment's `SceneSource::Generated` does).
+    Generated {
+        family: Family,
+        seed: u64,
+        first_index: u64,
+        max_scenes: usize,
+        max_clutter: Option<usize>,
+    },
+    /// Scene files, in order.
+    Files { paths: Vec<PathBuf> },
+}
+
 /// How demonstrations are made. Every field has a documented default; see
 /// [`validate`](Self::validate).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemonstrationSettings {
-    /// Generator family of the training scenes (default `table_medium`, the paper's medium
-    /// complexity and the environment's default).
-    pub family: Family,
-    /// Generator seed of the training scenes (default 0, the environment's default).
-    pub seed: u64,
-    /// First scene index planned (default 0).
-    pub first_index: u64,
+    /// Default: generated `table_medium` scenes of seed 0 from index 0, at most 40 (the
+    /// environment's default scenes are the first 100 of these).
+    pub scenes: DemoScenes,
     /// Demonstrations wanted: the paper's "a few" (default 20).
     pub count: usize,
-    /// Scenes tried at most (default 40).
-    pub max_scenes: usize,
     /// The environment's joint increment of action 1 (rad; one value or one per joint; default
     /// [0.05], the environment's default).
     pub max_joint_step: Vec<f64>,
@@ -50,11 +65,14 @@ pub struct DemonstrationSettings {
 impl Default for DemonstrationSettings {
     fn default() -> Self {
         DemonstrationSettings {
-            family: Family::TableMedium,
-            seed: 0,
-            first_index: 0,
+            scenes: DemoScenes::Generated {
+                family: Family::TableMedium,
+                seed: 0,
+                first_index: 0,
+                max_scenes: 40,
+                max_clutter: None,
+            },
             count: 20,
-            max_scenes: 40,
             max_joint_step: vec![0.05],
             max_steps: 300,
             planner: PlannerSettings::default(),
@@ -64,16 +82,48 @@ impl Default for DemonstrationSettings {
 }
 
 impl DemonstrationSettings {
+    /// Settings whose demonstrations replay in an environment of `config`: its scenes (for
+    /// generated ones, indices below its count, at most 40 tried), its joint step and its step
+    /// limit; `count` and the planner at their defaults.
+    pub fn for_env(config: &EnvConfig) -> Result<Self, DemonstrationError> {
+        let scenes = match &config.scenes {
+            SceneSource::Generated {
+                family,
+                seed,
+                count,
+                max_clutter,
+            } => DemoScenes::Generated {
+                family: family.parse()?,
+                seed: *seed,
+                first_index: 0,
+                max_scenes: (*count).min(40),
+                max_clutter: *max_clutter,
+            },
+            SceneSource::Files { paths } => DemoScenes::Files {
+                paths: paths.clone(),
+            },
+        };
+        Ok(DemonstrationSettings {
+            scenes,
+            max_joint_step: config.max_joint_step.clone(),
+            max_steps: config.max_steps,
+            ..DemonstrationSettings::default()
+        })
+    }
+
     pub fn validate(&self) -> Result<(), DemonstrationError> {
         let bad = |problem: String| Err(DemonstrationError::InvalidSettings { problem });
         if self.count == 0 {
             return bad("count must be at least 1".into());
         }
-        if self.max_scenes < self.count {
-            return bad(format!(
-                "max_scenes ({}) must be at least count ({})",
-                self.max_scenes, self.count
-            ));
+        match &self.scenes {
+            DemoScenes::Generated { max_scenes, .. } if *max_scenes == 0 => {
+                return bad("max_scenes must be at least 1".into());
+            }
+            DemoScenes::Files { paths } if paths.is_empty() => {
+                return bad("no scene files".into());
+            }
+            _ => {}
         }
         if self.max_steps == 0 {
             return bad("max_steps must be at least 1".into());
@@ -145,61 +195,31 @@ pub struct Demonstrations {
     pub attempts: Vec<SceneAttempt>,
 }
 
-/// Plans demonstrations on generated training scenes (see the module documentation).
+/// Plans demonstrations on the training scenes (see the module documentation).
 pub fn make_demonstrations(
     settings: &DemonstrationSettings,
 ) -> Result<Demonstrations, DemonstrationError> {
     settings.validate()?;
-    // The scene's URDF path is written relative to this folder and resolved against it again,
-    // so any existing folder works; the URDF's own folder keeps the path short.
-    let dir = settings
-        .generator
-        .urdf
-        .parent()
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            default_urdf()
-                .parent()
-                .map(PathBuf::from)
-                .unwrap_or_default()
-        });
+    let tries = match &settings.scenes {
+        DemoScenes::Generated { max_scenes, .. } => *max_scenes,
+        DemoScenes::Files { paths } => paths.len(),
+    };
     let mut demos = Vec::new();
     let mut attempts = Vec::new();
-    let mut planner: Option<Planner> = None;
-    for k in 0..settings.max_scenes as u64 {
+    for k in 0..tries {
         if demos.len() >= settings.count {
             break;
         }
-        let index = settings.first_index + k;
-        let generated = generate(
-            settings.family,
-            settings.seed,
-            index,
-            &dir,
-            &settings.generator,
-        )?;
-        let path = dir.join(&generated.meta.scene);
-        let scene = Scene::from_str(&generated.scene_json(), &path).map_err(|e| {
-            DemonstrationError::Scene {
-                index,
-                message: e.to_string(),
-            }
-        })?;
+        let (index, scene, scene_ref) = load_scene(settings, k)?;
         let world = CollisionWorld::from_scene(&scene).map_err(|e| DemonstrationError::Scene {
             index,
             message: e.to_string(),
         })?;
-        // Every generated scene has the same arm: one planner serves them all.
-        if planner.is_none() {
-            planner = Some(
-                Planner::new(&scene.chain, settings.planner.clone()).map_err(|e| {
-                    DemonstrationError::Planner {
-                        message: e.to_string(),
-                    }
-                })?,
-            );
-        }
-        let planner = planner.as_ref().expect("built above");
+        let planner = Planner::new(&scene.chain, settings.planner.clone()).map_err(|e| {
+            DemonstrationError::Planner {
+                message: e.to_string(),
+            }
+        })?;
         let result = planner
             .plan(&world, &scene.start, &scene.goals, scene.clearance)
             .map_err(|e| DemonstrationError::Planner {
@@ -235,11 +255,7 @@ pub fn make_demonstrations(
             steps: Some(steps),
         });
         demos.push(Demonstration {
-            scene: SceneRef::Generated {
-                family: settings.family.name().to_string(),
-                seed: settings.seed,
-                index,
-            },
+            scene: scene_ref,
             goal,
             waypoints: path,
             source: result.source.unwrap_or_default(),
@@ -248,13 +264,70 @@ pub fn make_demonstrations(
     tracing::info!(
         demonstrations = demos.len(),
         scenes = attempts.len(),
-        family = settings.family.name(),
         "expert demonstrations planned"
     );
     Ok(Demonstrations {
         set: DemonstrationSet::new(demos),
         attempts,
     })
+}
+
+/// The `k`-th scene of the settings: its index (generated: the generator index; files: the
+/// position in the list), the scene, and its reference.
+fn load_scene(
+    settings: &DemonstrationSettings,
+    k: usize,
+) -> Result<(u64, Scene, SceneRef), DemonstrationError> {
+    match &settings.scenes {
+        DemoScenes::Generated {
+            family,
+            seed,
+            first_index,
+            max_clutter,
+            ..
+        } => {
+            let index = first_index + k as u64;
+            // The scene's URDF path is written relative to this folder and resolved against it
+            // again; the URDF's own folder is the one the environment uses too.
+            let dir = settings
+                .generator
+                .urdf
+                .parent()
+                .map(PathBuf::from)
+                .unwrap_or_else(|| {
+                    default_urdf()
+                        .parent()
+                        .map(PathBuf::from)
+                        .unwrap_or_default()
+                });
+            let mut generated = generate(*family, *seed, index, &dir, &settings.generator)?;
+            if let Some(max) = max_clutter {
+                let keep = generated.meta.fixtures + (*max).min(generated.meta.clutter);
+                generated.scene.obstacles.truncate(keep);
+            }
+            let path = dir.join(&generated.meta.scene);
+            let scene = Scene::from_str(&generated.scene_json(), &path).map_err(|e| {
+                DemonstrationError::Scene {
+                    index,
+                    message: e.to_string(),
+                }
+            })?;
+            let scene_ref = SceneRef::Generated {
+                family: family.name().to_string(),
+                seed: *seed,
+                index,
+            };
+            Ok((index, scene, scene_ref))
+        }
+        DemoScenes::Files { paths } => {
+            let path = &paths[k];
+            let scene = Scene::from_file(path).map_err(|e| DemonstrationError::Scene {
+                index: k as u64,
+                message: e.to_string(),
+            })?;
+            Ok((k as u64, scene, SceneRef::File { path: path.clone() }))
+        }
+    }
 }
 
 #[cfg(test)]
@@ -265,12 +338,22 @@ mod tests {
     use prophet_safety::certify::certify_path;
     use prophet_safety::scene::GoalTarget;
 
+    fn env_config(max_clutter: Option<usize>) -> EnvConfig {
+        EnvConfig {
+            scenes: SceneSource::Generated {
+                family: "table_low".into(),
+                seed: 0,
+                count: 8,
+                max_clutter,
+            },
+            ..EnvConfig::default()
+        }
+    }
+
     fn few() -> DemonstrationSettings {
         DemonstrationSettings {
-            family: Family::TableLow,
             count: 3,
-            max_scenes: 8,
-            ..DemonstrationSettings::default()
+            ..DemonstrationSettings::for_env(&env_config(None)).unwrap()
         }
     }
 
@@ -289,6 +372,40 @@ mod tests {
         let scene = Scene::from_str(&g.scene_json(), &dir.join(&g.meta.scene)).unwrap();
         let world = CollisionWorld::from_scene(&scene).unwrap();
         (scene, world)
+    }
+
+    #[test]
+    fn settings_for_an_environment_take_its_scenes_step_and_step_limit() {
+        let config = EnvConfig {
+            max_joint_step: vec![0.02],
+            max_steps: 120,
+            ..env_config(Some(2))
+        };
+        let s = DemonstrationSettings::for_env(&config).unwrap();
+        assert_eq!(
+            s.scenes,
+            DemoScenes::Generated {
+                family: Family::TableLow,
+                seed: 0,
+                first_index: 0,
+                max_scenes: 8,
+                max_clutter: Some(2)
+            }
+        );
+        assert_eq!((s.max_joint_step, s.max_steps), (vec![0.02], 120));
+        let unknown = EnvConfig {
+            scenes: SceneSource::Generated {
+                family: "tables".into(),
+                seed: 0,
+                count: 8,
+                max_clutter: None,
+            },
+            ..EnvConfig::default()
+        };
+        assert_eq!(
+            DemonstrationSettings::for_env(&unknown).unwrap_err().kind(),
+            "generate"
+        );
     }
 
     #[test]
@@ -330,25 +447,43 @@ mod tests {
 
     #[test]
     fn planned_demonstrations_replayed_in_the_arm_environment_reach_their_goals() {
-        let settings = few();
-        let made = make_demonstrations(&settings).unwrap();
-        let config = EnvConfig {
-            scenes: SceneSource::Generated {
-                family: settings.family.name().to_string(),
-                seed: settings.seed,
-                count: 8,
-                max_clutter: None,
-            },
-            max_joint_step: settings.max_joint_step.clone(),
-            max_steps: settings.max_steps,
-            ..EnvConfig::default()
+        // Clutter cut to one obstacle in both: the demonstrations are planned in the scenes the
+        // environment holds.
+        let config = env_config(Some(1));
+        let settings = DemonstrationSettings {
+            count: 3,
+            ..DemonstrationSettings::for_env(&config).unwrap()
         };
+        let made = make_demonstrations(&settings).unwrap();
+        assert_eq!(made.set.demonstrations.len(), 3);
         let mut env = Env::new(config, 0).unwrap();
         for d in &made.set.demonstrations {
             let replay = d.replay_in(&mut env).unwrap();
             assert_eq!(replay.outcome, Outcome::Reached, "{:?}", d.scene);
             assert!(replay.transitions.len() <= replay.planned_steps);
+            assert_eq!(env.scene().scene.obstacles.len(), 2, "table + one clutter");
         }
+    }
+
+    #[test]
+    fn demonstrations_of_scene_files_name_the_files_and_replay_in_an_environment_of_them() {
+        let dir = std::env::temp_dir().join(format!("prophet-demo-files-{}", std::process::id()));
+        let paths = prophet_safety::generate::write_scenes(Family::TableLow, 2, 5, &dir).unwrap();
+        let config = EnvConfig {
+            scenes: SceneSource::Files {
+                paths: paths.clone(),
+            },
+            ..EnvConfig::default()
+        };
+        let settings = DemonstrationSettings::for_env(&config).unwrap();
+        let made = make_demonstrations(&settings).unwrap();
+        assert_eq!(made.set.demonstrations.len(), 2, "{:?}", made.attempts);
+        let mut env = Env::new(config, 0).unwrap();
+        for (d, path) in made.set.demonstrations.iter().zip(&paths) {
+            assert_eq!(d.scene, SceneRef::File { path: path.clone() });
+            assert!(d.replay_in(&mut env).unwrap().reached());
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -363,8 +498,14 @@ mod tests {
     fn a_step_budget_too_small_for_any_path_gives_no_demonstration_and_says_why() {
         let settings = DemonstrationSettings {
             count: 1,
-            max_scenes: 2,
             max_steps: 1,
+            scenes: DemoScenes::Generated {
+                family: Family::TableLow,
+                seed: 0,
+                first_index: 0,
+                max_scenes: 2,
+                max_clutter: None,
+            },
             ..few()
         };
         let made = make_demonstrations(&settings).unwrap();
@@ -383,7 +524,7 @@ mod tests {
         let cases = [
             DemonstrationSettings { count: 0, ..few() },
             DemonstrationSettings {
-                max_scenes: 1,
+                scenes: DemoScenes::Files { paths: vec![] },
                 ..few()
             },
             DemonstrationSettings {
