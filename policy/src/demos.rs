@@ -364,6 +364,20 @@ impl DemonstrationSet {
     }
 }
 
+/// Discounted returns `G_t = r_t + gamma G_{t+1}` of one episode's transitions, in order (for
+/// fitting a critic to demonstrations: PAC's prophet initialisation). The return after the last
+/// transition is 0: exact when it terminated (a reached replay); for a truncated episode the
+/// tail beyond it is unknown and left out.
+pub fn discounted_returns(transitions: &[Transition], gamma: f32) -> Vec<f32> {
+    let mut out = vec![0.0f32; transitions.len()];
+    let mut g = 0.0f64;
+    for (o, t) in out.iter_mut().zip(transitions).rev() {
+        g = f64::from(t.reward) + f64::from(gamma) * g;
+        *o = g as f32;
+    }
+    out
+}
+
 /// `max_joint_step` as one value per joint (a single value applies to every joint).
 pub fn per_joint_steps(max_joint_step: &[f64], dof: usize) -> Result<Vec<f64>, DemoError> {
     let ok = |v: &f64| v.is_finite() && *v > 0.0;
@@ -497,6 +511,24 @@ mod tests {
                 .sum();
             assert_eq!(dense.len() - 1, expected, "case {case}");
         }
+    }
+
+    #[test]
+    fn discounted_returns_sum_the_discounted_rewards_to_the_episodes_end() {
+        let t = |r: f32| Transition {
+            obs: vec![0.0],
+            action: vec![0.0],
+            reward: r,
+            next_obs: vec![0.0],
+            terminated: false,
+            reached: false,
+        };
+        let episode = [t(1.0), t(1.0), t(1.0)];
+        assert_eq!(discounted_returns(&episode, 0.5), vec![1.75, 1.5, 1.0]);
+        let episode = [t(-1.0), t(0.0), t(10.0)];
+        let g = discounted_returns(&episode, 0.97);
+        assert!((g[0] - (-1.0 + 0.97f32.powi(2) * 10.0)).abs() < 1e-5);
+        assert!(discounted_returns(&[], 0.9).is_empty());
     }
 
     #[test]
