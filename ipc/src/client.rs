@@ -30,6 +30,8 @@ pub struct ClientSettings {
     pub retry_interval: Duration,
     /// How the client polls for the answer.
     pub backoff: BackoffSettings,
+    /// While waiting this long without an answer, look for a dead server (default 250 ms).
+    pub dead_server_check: Duration,
 }
 
 impl Default for ClientSettings {
@@ -42,14 +44,18 @@ impl Default for ClientSettings {
                 spin: Duration::from_micros(100),
                 ..Default::default()
             },
+            dead_server_check: Duration::from_millis(250),
         }
     }
 }
 
 impl ClientSettings {
     pub fn validate(&self) -> Result<(), String> {
-        if self.timeout.is_zero() || self.retry_interval.is_zero() {
-            return Err("timeout and retry_interval must be positive".into());
+        if self.timeout.is_zero()
+            || self.retry_interval.is_zero()
+            || self.dead_server_check.is_zero()
+        {
+            return Err("timeout, retry_interval and dead_server_check must be positive".into());
         }
         self.backoff.validate()
     }
@@ -204,7 +210,7 @@ pub struct Client {
     settings: ClientSettings,
     port: Port<Svc, Request, (), Response, ()>,
     _service: PlanService<Svc>,
-    _node: Node<Svc>,
+    node: Node<Svc>,
 }
 
 impl std::fmt::Debug for Client {
@@ -219,6 +225,7 @@ impl Client {
     /// Opens (or creates) the service and a client port.
     pub fn connect(settings: ClientSettings) -> Result<Client, ClientError> {
         settings.validate().map_err(ClientError::Settings)?;
+        crate::service::init_iceoryx_logging();
         let node = NodeBuilder::new()
             .create::<Svc>()
             .map_err(|e| ServiceError::Node(format!("{e:?}")))?;
@@ -235,7 +242,7 @@ impl Client {
             settings,
             port,
             _service: service,
-            _node: node,
+            node,
         })
     }
 
@@ -304,6 +311,7 @@ impl Client {
                 let mut backoff = Backoff::new(self.settings.backoff);
                 let mut chunks: Vec<Option<Box<Response>>> = Vec::new();
                 let mut got = 0usize;
+                let mut last_cleanup = Instant::now();
                 loop {
                     let mut progressed = false;
                     while let Some(resp) = pending.receive().map_err(|e| ClientError::Protocol {
@@ -335,6 +343,12 @@ impl Client {
                             after: start.elapsed(),
                             server_seen,
                         });
+                    }
+                    // A server that died (killed, crashed) never closes its side: removing
+                    // dead nodes' resources disconnects the request, which is then resent.
+                    if last_cleanup.elapsed() >= self.settings.dead_server_check {
+                        last_cleanup = Instant::now();
+                        self.node.try_cleanup_dead_nodes();
                     }
                     backoff.wait();
                 }

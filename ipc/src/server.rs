@@ -216,6 +216,7 @@ fn serve_with(
     if registry.is_empty() {
         return Err(ServeError::NoScenes);
     }
+    crate::service::init_iceoryx_logging();
     let node_name = NodeName::new("prophet-serve").expect("valid node name");
     let node = NodeBuilder::new()
         .name(&node_name)

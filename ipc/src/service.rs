@@ -51,6 +51,12 @@ impl ServiceError {
     }
 }
 
+/// Sets iceoryx2's own log level from `IOX2_LOG_LEVEL`, by default `Error` (its warning that
+/// no config file was found, on every start, is noise: the defaults are what we use).
+pub fn init_iceoryx_logging() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}
+
 /// The service name as iceoryx2 takes it.
 pub fn service_name(name: &str) -> Result<ServiceName, ServiceError> {
     ServiceName::new(name).map_err(|e| ServiceError::BadName {

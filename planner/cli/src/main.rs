@@ -30,6 +30,10 @@ enum Command {
     Check(cli::check::CheckArgs),
     /// Scene tools: `prophet scenes generate --family F --count N --seed S [-o DIR]`.
     Scenes(cli::scenes::ScenesArgs),
+    /// Serve planning requests over iceoryx2 (docs/ipc.md) until SIGINT / SIGTERM.
+    Serve(cli::serve::ServeArgs),
+    /// Send a request to `prophet serve`: plan (same output and exit codes as `plan`), update, stats.
+    Client(cli::client::ClientArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +59,8 @@ fn main() -> ExitCode {
         Command::Bench(args) => cli::bench::run(args),
         Command::Check(args) => cli::check::run(args),
         Command::Scenes(args) => cli::scenes::run(args),
+        Command::Serve(args) => cli::serve::run(args),
+        Command::Client(args) => cli::client::run(args),
     };
     result.unwrap_or_else(|e| e.report())
 }

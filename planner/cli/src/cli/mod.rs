@@ -4,8 +4,10 @@
 
 pub mod bench;
 pub mod check;
+pub mod client;
 pub mod common;
 pub mod fk;
 pub mod ik;
 pub mod plan;
 pub mod scenes;
+pub mod serve;
