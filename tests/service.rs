@@ -2,6 +2,9 @@
 //! client library in this process. Every trajectory that comes back is certified again here
 //! (prophet_safety) and a sample by the `prophet check` binary.
 
+// The demo scene's start is written 1.5708 (a number of the file, not pi / 2).
+#![allow(clippy::approx_constant)]
+
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};

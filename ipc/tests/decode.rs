@@ -51,7 +51,8 @@ fn a_valid_request_decodes_to_what_was_sent() {
 
 #[test]
 fn each_malformed_field_gets_its_own_status() {
-    let cases: Vec<(&str, Status, Box<dyn Fn(&mut Request)>)> = vec![
+    type Edit = Box<dyn Fn(&mut Request)>;
+    let cases: Vec<(&str, Status, Edit)> = vec![
         ("version", Status::BadVersion, Box::new(|r| r.version = 99)),
         ("kind", Status::UnknownKind, Box::new(|r| r.kind = 9)),
         (

@@ -4,8 +4,11 @@ use std::collections::BTreeMap;
 
 use prophet_ipc::messages::{layout, sizes};
 
-/// (struct -> size, rows (field, offset, size)) as written in docs/ipc.md.
-fn documented() -> BTreeMap<String, (usize, Vec<(String, usize, usize)>)> {
+/// Field, offset, size.
+type Row = (String, usize, usize);
+
+/// (struct -> size, rows) as written in docs/ipc.md.
+fn documented() -> BTreeMap<String, (usize, Vec<Row>)> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/ipc.md");
     let text = std::fs::read_to_string(path).expect("docs/ipc.md");
     let mut out = BTreeMap::new();
@@ -36,7 +39,7 @@ fn documented() -> BTreeMap<String, (usize, Vec<(String, usize, usize)>)> {
 #[test]
 fn every_documented_offset_and_size_matches_the_rust_structs() {
     let doc = documented();
-    let mut actual: BTreeMap<String, Vec<(String, usize, usize)>> = BTreeMap::new();
+    let mut actual: BTreeMap<String, Vec<Row>> = BTreeMap::new();
     for (s, f, o, n) in layout() {
         actual
             .entry(s.to_string())
