@@ -1,6 +1,7 @@
 //! Fixed-count runs of the benchmarked queries, for instruction counts under callgrind:
 //! `valgrind --tool=callgrind target/release/examples/query_profile clearance30 2000`.
-//! Kinds: clearance30, clearance300, valid30, segment30. The scenes and configurations are the
+//! Kinds: clearance30, clearance300, valid30, valid300, segment30 (and segment30safe,
+//! segment30unsafe: only the segments of that outcome). The scenes and configurations are the
 //! ones of `benches/clearance.rs`.
 
 #[path = "../tests/common/mod.rs"]
@@ -48,7 +49,7 @@ fn main() {
                 acc += black_box(world.is_valid(&qs[i % qs.len()], 0.01)) as u8 as f64;
             }
         }
-        "segment30" => {
+        "segment30" | "segment30safe" | "segment30unsafe" => {
             let mut rng = ChaCha8Rng::seed_from_u64(9);
             let segs: Vec<(Vec<f64>, Vec<f64>)> = qs
                 .iter()
@@ -59,6 +60,14 @@ fn main() {
                         qa.clone(),
                         qa.iter().zip(&dir).map(|(a, d)| a + 0.2 * d / m).collect(),
                     )
+                })
+                .collect();
+            let segs: Vec<_> = segs
+                .into_iter()
+                .filter(|(a, b)| match kind {
+                    "segment30safe" => world.segment_is_safe(a, b, 0.01).is_safe(),
+                    "segment30unsafe" => !world.segment_is_safe(a, b, 0.01).is_safe(),
+                    _ => true,
                 })
                 .collect();
             for i in 0..n {

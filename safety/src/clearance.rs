@@ -28,6 +28,7 @@ use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::partitioning::TraversalAction;
 use parry3d_f64::query;
 
+use crate::bounds::{closest_on_segment, point_segment, segment_segment, segment_segment_points};
 use crate::collision_model::Body;
 use crate::narrow;
 use crate::shape::{point_to_vector, to_point, to_pose, to_vector3};
@@ -93,6 +94,10 @@ pub(crate) struct Scratch {
     pub joints: Vec<Isometry3<f64>>,
     pub poses: Vec<Pose>,
     pub aabbs: Vec<Aabb>,
+    /// Each body's bounding-capsule segment in the world.
+    pub caps: Vec<(Vector, Vector)>,
+    /// Candidate pairs of `closest`: (lower bound, body, obstacle or second body, is_self).
+    pub cands: Vec<(f64, u32, u32, bool)>,
     pub jac_a: Matrix6xX<f64>,
     pub jac_b: Matrix6xX<f64>,
     pub q: Vec<f64>,
@@ -107,6 +112,8 @@ impl Scratch {
             joints: Vec::new(),
             poses: Vec::new(),
             aabbs: Vec::new(),
+            caps: Vec::new(),
+            cands: Vec::new(),
             jac_a: Matrix6xX::zeros(0),
             jac_b: Matrix6xX::zeros(0),
             q: Vec::new(),
@@ -126,6 +133,7 @@ impl Scratch {
         if self.poses.len() != bodies || self.speed_a.len() != bodies * (dof + 1) {
             self.poses = vec![Pose::IDENTITY; bodies];
             self.aabbs = vec![Aabb::new_invalid(); bodies];
+            self.caps = vec![(Vector::ZERO, Vector::ZERO); bodies];
             self.speed_a = vec![0.0; bodies * (dof + 1)];
             self.speed_b = vec![0.0; bodies * (dof + 1)];
             self.speed_static = vec![0.0; bodies * (dof + 1)];
@@ -171,6 +179,27 @@ pub(crate) fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
 }
 
 impl CollisionWorld {
+    /// A lower bound of the distance of body `b` and obstacle `o` at the placed configuration:
+    /// the larger of the AABB gap and the bounding capsule-sphere gap (`bounds.rs`). Only a
+    /// positive value bounds anything.
+    #[inline]
+    pub(crate) fn obstacle_bound(&self, s: &Scratch, b: usize, o: usize) -> f64 {
+        let (a, e) = s.caps[b];
+        let (c, r) = self.obstacles[o].sphere;
+        let caps = point_segment(c, a, e) - self.bodies[b].capsule.radius - r;
+        caps.max(aabb_gap(&s.aabbs[b], &self.obstacles[o].aabb))
+    }
+
+    /// A lower bound of the distance of robot bodies `i` and `j` (see [`Self::obstacle_bound`]).
+    #[inline]
+    pub(crate) fn self_bound(&self, s: &Scratch, i: usize, j: usize) -> f64 {
+        let ((a1, b1), (a2, b2)) = (s.caps[i], s.caps[j]);
+        let caps = segment_segment(a1, b1, a2, b2)
+            - self.bodies[i].capsule.radius
+            - self.bodies[j].capsule.radius;
+        caps.max(aabb_gap(&s.aabbs[i], &s.aabbs[j]))
+    }
+
     pub(crate) fn with_scratch<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
         SCRATCH.with(|s| {
             let mut s = s.borrow_mut();
@@ -193,6 +222,7 @@ impl CollisionWorld {
         let b = &self.bodies[i];
         let pose = to_pose(&(s.joints[b.frame] * b.local));
         s.aabbs[i] = b.local_aabb.transform_by(&pose);
+        s.caps[i] = b.capsule.placed(&pose);
         s.poses[i] = pose;
     }
 
@@ -205,11 +235,33 @@ impl CollisionWorld {
         o: usize,
         cutoff: f64,
     ) -> Option<Hit> {
+        self.body_obstacle_from(b, pose, o, cutoff, None)
+    }
+
+    /// [`Self::body_obstacle`] with GJK's starting direction (world frame) when known, for
+    /// instance the pair's normal at a nearby configuration.
+    #[inline]
+    pub(crate) fn body_obstacle_from(
+        &self,
+        b: usize,
+        pose: &Pose,
+        o: usize,
+        cutoff: f64,
+        guess: Option<Vector>,
+    ) -> Option<Hit> {
         let body = &self.bodies[b];
         let obs = &self.obstacles[o];
         let hit = match &obs.core {
             // Convex obstacle: the certified narrow phase (`narrow.rs`).
-            Some(core) => narrow::contact(pose, &body.convex, &obs.world, core, cutoff),
+            Some(core) => {
+                let (a, e) = (
+                    pose.transform_point(body.capsule.a),
+                    pose.transform_point(body.capsule.b),
+                );
+                let c = obs.sphere.0;
+                let guess = guess.unwrap_or_else(|| c - closest_on_segment(c, a, e));
+                narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess)
+            }
             None => match query::contact(
                 pose,
                 body.shape.as_ref(),
@@ -265,8 +317,33 @@ impl CollisionWorld {
     /// Signed distance of a self pair, if not beyond `cutoff`.
     #[inline]
     pub(crate) fn body_body(&self, i: usize, j: usize, s: &Scratch, cutoff: f64) -> Option<Hit> {
+        self.body_body_from(i, j, s, cutoff, None)
+    }
+
+    /// [`Self::body_body`] with GJK's starting direction (world frame) when known.
+    #[inline]
+    pub(crate) fn body_body_from(
+        &self,
+        i: usize,
+        j: usize,
+        s: &Scratch,
+        cutoff: f64,
+        guess: Option<Vector>,
+    ) -> Option<Hit> {
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
-        narrow::contact(&s.poses[i], &a.convex, &s.poses[j], &b.convex, cutoff)
+        let guess = guess.unwrap_or_else(|| {
+            let ((a1, b1), (a2, b2)) = (s.caps[i], s.caps[j]);
+            let (x, y) = segment_segment_points(a1, b1, a2, b2);
+            y - x
+        });
+        narrow::contact(
+            &s.poses[i],
+            &a.convex,
+            &s.poses[j],
+            &b.convex,
+            cutoff,
+            guess,
+        )
     }
 
     pub(crate) fn witness(&self, a: usize, b: Body, h: &Hit) -> Witness {
@@ -307,37 +384,32 @@ impl CollisionWorld {
     }
 
     /// The closest pair at the placed configuration with distance below `cutoff`.
+    ///
+    /// Pairs are visited in increasing order of their lower bound (self pairs first, then the
+    /// obstacles the BVH keeps within the best distance so far) and the visit stops at the first
+    /// pair whose positive lower bound reaches the best distance: no later pair can be closer.
     pub(crate) fn closest(
         &self,
-        s: &Scratch,
+        s: &mut Scratch,
         cutoff: f64,
     ) -> Option<(usize, Body, Option<usize>, Hit)> {
         let mut best = cutoff;
         let mut found: Option<(usize, Body, Option<usize>, Hit)> = None;
-        for b in 0..self.bodies.len() {
-            let pose = s.poses[b];
-            let best_ref = std::cell::Cell::new(best);
-            self.for_obstacles_near(
-                b,
-                &s.aabbs[b],
-                || best_ref.get(),
-                |o| {
-                    if let Some(h) = self.body_obstacle(b, &pose, o, best_ref.get()) {
-                        if h.dist < best_ref.get() {
-                            best_ref.set(h.dist);
-                            found = Some((b, Body::Obstacle(o), None, h));
-                        }
-                    }
-                    true
-                },
-            );
-            best = best_ref.get();
-        }
+        let mut cands = std::mem::take(&mut s.cands);
+        cands.clear();
         for &(i, j) in &self.self_pairs {
-            let (i, j) = (i as usize, j as usize);
-            if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), best) {
-                continue;
+            let lb = self.self_bound(s, i as usize, j as usize);
+            if !prunable(lb, best) {
+                cands.push((lb, i, j, true));
             }
+        }
+        let by_bound = |x: &(f64, u32, u32, bool), y: &(f64, u32, u32, bool)| x.0.total_cmp(&y.0);
+        cands.sort_unstable_by(by_bound);
+        for &(lb, i, j, _) in &cands {
+            if prunable(lb, best) {
+                break;
+            }
+            let (i, j) = (i as usize, j as usize);
             if let Some(h) = self.body_body(i, j, s, best) {
                 if h.dist < best {
                     best = h.dist;
@@ -345,6 +417,35 @@ impl CollisionWorld {
                 }
             }
         }
+        cands.clear();
+        for b in 0..self.bodies.len() {
+            self.for_obstacles_near(
+                b,
+                &s.aabbs[b],
+                || best,
+                |o| {
+                    let lb = self.obstacle_bound(s, b, o);
+                    if !prunable(lb, best) {
+                        cands.push((lb, b as u32, o as u32, false));
+                    }
+                    true
+                },
+            );
+        }
+        cands.sort_unstable_by(by_bound);
+        for &(lb, b, o, _) in &cands {
+            if prunable(lb, best) {
+                break;
+            }
+            let (b, o) = (b as usize, o as usize);
+            if let Some(h) = self.body_obstacle(b, &s.poses[b], o, best) {
+                if h.dist < best {
+                    best = h.dist;
+                    found = Some((b, Body::Obstacle(o), None, h));
+                }
+            }
+        }
+        s.cands = cands;
         found
     }
 
@@ -387,7 +488,11 @@ impl CollisionWorld {
                 b,
                 &s.aabbs[b],
                 || margin,
-                |o| match self.body_obstacle(b, &pose, o, margin) {
+                |o| match if prunable(self.obstacle_bound(s, b, o), margin) {
+                    None
+                } else {
+                    self.body_obstacle(b, &pose, o, margin)
+                } {
                     Some(h) if h.dist < margin => {
                         found = Some(Violation {
                             body: b,
@@ -406,7 +511,7 @@ impl CollisionWorld {
         }
         self.self_pairs.iter().find_map(|&(i, j)| {
             let (i, j) = (i as usize, j as usize);
-            if prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), margin) {
+            if prunable(self.self_bound(s, i, j), margin) {
                 return None;
             }
             match self.body_body(i, j, s, margin) {

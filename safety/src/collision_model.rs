@@ -36,6 +36,7 @@ use prophet_ik::{Chain, Motion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::bounds::BoundingCapsule;
 use crate::narrow::Convex;
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
 
@@ -70,6 +71,8 @@ pub struct RobotBody {
     pub interior_point: Point3<f64>,
     /// The shape as a grown convex core for the narrow phase (`narrow.rs`).
     pub(crate) convex: Convex,
+    /// A capsule containing the shape, in the parry shape's frame (`bounds.rs`).
+    pub(crate) capsule: BoundingCapsule,
     /// For each actuated joint k < frame: a configuration-independent bound on the distance
     /// from joint k's origin to `sphere_center` (metres); empty entries for k >= frame.
     pub reach: Vec<f64>,
@@ -127,6 +130,7 @@ pub fn make_body(
     let sphere_center = local * Point3::new(c.x, c.y, c.z);
     let sphere_radius = sphere.radius();
     let reach = joint_reach(chain, frame, &sphere_center);
+    let capsule = BoundingCapsule::of(&ps.shape);
     let convex = Convex::of(&ps.shape).ok_or_else(|| MeshError::Degenerate {
         path: std::path::PathBuf::new(),
         problem: "robot body shape is not convex".into(),
@@ -141,6 +145,7 @@ pub fn make_body(
         sphere_radius,
         interior_point: ps.interior_point,
         convex,
+        capsule,
         reach,
     })
 }

@@ -1,5 +1,6 @@
 //! Collision model, clearance, certified segment checks and QP repair for prophet.
 
+mod bounds;
 pub mod certify;
 pub mod clearance;
 pub mod collision_model;

@@ -18,11 +18,15 @@
 //! early on curved cores (its simplex rejects a new support point with an absolute
 //! duplicate-point test, measured up to 1.2e-5 m too far on cylinders against coal) and its EPA
 //! can stop on a face plane short of the depth (2.3e-4 m too shallow on one mesh pair). Both
-//! errors are in the unsafe direction. So [`contact`] reports the support gap along the returned
-//! normal, never the GJK/EPA value: while the gap to GJK's upper bound `|p_b - p_a|` exceeds
-//! [`GAP_TOLERANCE`], GJK restarts from a simplex of the support point along the best normal
-//! (at most [`MAX_RESTARTS`] times); the distance reported is the best lower bound found, so it
-//! is never larger than the truth (up to rounding), whether or not GJK converged.
+//! errors are in the unsafe direction. Two changes fix them: GJK and EPA run on the shapes
+//! scaled by [`SCALE`] (parry's absolute tolerances then reject only points within about
+//! 1e-11 m), and [`contact`] reports the support gap along the returned normal (and along the
+//! witness points' direction, whichever is larger), never the GJK/EPA value. While that gap is
+//! below GJK's upper bound `|p_b - p_a|` by more than [`GAP_TOLERANCE`] plus GJK's own relative
+//! tolerance, GJK restarts from its best witness pair (at most [`MAX_RESTARTS`] times, stopping
+//! when a restart improves nothing). The distance reported is the best lower bound found, so it
+//! is never larger than the truth (up to rounding), whether or not GJK converged: against the
+//! coal reference vectors it is at most 8.1e-9 m above coal's own value.
 //!
 //! A GJK that ends "beyond the cutoff" is accepted only when the support gap along its last
 //! direction proves it; otherwise (parry gives up after 100 iterations with the same answer) and
@@ -36,6 +40,7 @@ use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
 use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap};
+use parry3d_f64::transformation::try_convex_hull;
 
 use crate::clearance::Hit;
 
@@ -54,28 +59,37 @@ pub struct Hull {
     /// every face through `v`: a superset of the polytope's edges).
     adj_start: Vec<u32>,
     adj: Vec<u32>,
+    /// Vertices that no hull triangle uses (usually none): compared on every query.
+    extra: Vec<u32>,
     /// The extreme vertex along +x, -x, +y, -y, +z, -z (starting points of the climb).
     axis: [u32; 6],
 }
 
 impl Hull {
-    /// The hull of a parry convex polyhedron.
+    /// The hull of a parry convex polyhedron. The adjacency comes from the triangulated hull of
+    /// the polyhedron's points (parry's polyhedron drops degenerate faces, which can leave
+    /// extreme vertices without neighbours: measured on the UR5 upper arm); a vertex that no
+    /// triangle uses is checked on every query.
     pub fn new(poly: &ConvexPolyhedron) -> Self {
-        let points = poly.points().to_vec();
+        let (points, triangles) = match try_convex_hull(poly.points()) {
+            Ok(h) => h,
+            // No triangulation: every vertex is checked on every query (a full scan).
+            Err(_) => (poly.points().to_vec(), Vec::new()),
+        };
         let n = points.len();
         let mut sets: Vec<Vec<u32>> = vec![Vec::new(); n];
-        let fv = poly.vertices_adj_to_face();
-        for f in poly.faces() {
-            let s = f.first_vertex_or_edge as usize;
-            let verts = &fv[s..s + f.num_vertices_or_edges as usize];
-            for &a in verts {
-                for &b in verts {
-                    if a != b && !sets[a as usize].contains(&b) {
-                        sets[a as usize].push(b);
-                    }
+        for t in &triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a != b && !sets[a as usize].contains(&b) {
+                    sets[a as usize].push(b);
+                    sets[b as usize].push(a);
                 }
             }
         }
+        let extra: Vec<u32> = (0..n as u32)
+            .filter(|&v| sets[v as usize].is_empty())
+            .collect();
         let mut adj_start = Vec::with_capacity(n + 1);
         let mut adj = Vec::new();
         for s in &sets {
@@ -96,6 +110,7 @@ impl Hull {
             points,
             adj_start,
             adj,
+            extra,
             axis,
         }
     }
@@ -140,9 +155,17 @@ impl Hull {
                 }
             }
             if v == from {
-                return v;
+                break;
             }
         }
+        for &w in &self.extra {
+            let d = self.points[w as usize].dot(dir);
+            if d > best {
+                best = d;
+                v = w;
+            }
+        }
+        v
     }
 
     /// The farthest vertex along `dir` (climbing from the closest axis' extreme vertex).
@@ -319,12 +342,17 @@ fn fallback(pos12: &Pose, g1: &Scaled<'_>, g2: &Scaled<'_>) -> (f64, Vector, Vec
 /// Signed distance of `a` at `pos1` and `b` at `pos2` (world poses), the witness points and the
 /// unit normal from `a` towards `b` (world frame); `None` when proven farther than `cutoff`.
 /// The distance is the certified lower bound of the module doc.
+///
+/// `guess` (world frame, any length) is where GJK starts looking: the direction from `a`
+/// towards `b` (for instance between their bounding volumes' closest points); the result does
+/// not depend on it beyond rounding, only the number of iterations does.
 pub(crate) fn contact(
     pos1: &Pose,
     a: &Convex,
     pos2: &Pose,
     b: &Convex,
     cutoff: f64,
+    guess: Vector,
 ) -> Option<Hit> {
     let grow = a.radius + b.radius;
     // Everything below is in frame 1 scaled by SCALE.
@@ -333,7 +361,10 @@ pub(crate) fn contact(
     let mut pos12 = pos1.inv_mul(pos2);
     pos12.translation *= SCALE;
     let mut simplex = VoronoiSimplex::new();
-    let dir0 = pos12.translation.try_normalize().unwrap_or(Vector::X);
+    let dir0 = (pos1.rotation.inverse() * guess)
+        .try_normalize()
+        .or_else(|| pos12.translation.try_normalize())
+        .unwrap_or(Vector::X);
     simplex.reset(CsoPoint::from_shapes(&pos12, &g1, &g2, dir0));
     let mut res = gjk::closest_points(&pos12, &g1, &g2, prediction, true, &mut simplex);
     if res == GJKResult::Intersection {
@@ -344,7 +375,7 @@ pub(crate) fn contact(
     }
     let (lb, p1, p2, n) = match res {
         GJKResult::ClosestPoints(p1, p2, n) => {
-            let (mut lb, mut n_lb) = best_gap(&pos12, &g1, &g2, n, p2 - p1);
+            let (mut lb, _) = best_gap(&pos12, &g1, &g2, n, p2 - p1);
             let mut ub = (p2 - p1).dot(n);
             let (mut p1, mut p2, mut n_ub) = (p1, p2, n);
             let mut restarts = 0;
@@ -359,11 +390,8 @@ pub(crate) fn contact(
                 simplex.reset(CsoPoint::new(p1, p2));
                 match gjk::closest_points(&pos12, &g1, &g2, prediction, true, &mut simplex) {
                     GJKResult::ClosestPoints(q1, q2, m) => {
-                        let (l, ml) = best_gap(&pos12, &g1, &g2, m, q2 - q1);
-                        if l > lb {
-                            lb = l;
-                            n_lb = ml;
-                        }
+                        let (l, _) = best_gap(&pos12, &g1, &g2, m, q2 - q1);
+                        lb = lb.max(l);
                         let d = (q2 - q1).dot(m);
                         if d < ub {
                             ub = d;
@@ -456,7 +484,7 @@ mod tests {
             let hull = Hull::new(&poly);
             for _ in 0..2000 {
                 let d = random_dir(&mut rng);
-                let full = hull.points()[scan(hull.points(), d)].dot(d);
+                let full = pts[scan(&pts, d)].dot(d);
                 let climbed = hull.support(d).dot(d);
                 assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
                 let from = rng.random_range(0..hull.points().len()) as u32;
@@ -464,6 +492,45 @@ mod tests {
                 assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
             }
         }
+    }
+
+    #[test]
+    fn hill_climbing_matches_a_full_scan_on_every_robot_link_hull() {
+        use crate::shape::{load_mesh, to_parry, MeshPolicy, ShapeSpec};
+        let robots = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/robots");
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut hulls = 0;
+        for robot in std::fs::read_dir(&robots).unwrap() {
+            let dir = robot.unwrap().path().join("meshes/collision");
+            let Ok(files) = std::fs::read_dir(&dir) else {
+                continue;
+            };
+            for f in files {
+                let path = f.unwrap().path();
+                let mesh = std::sync::Arc::new(load_mesh(&path, [1.0; 3]).unwrap());
+                let spec = ShapeSpec::Mesh {
+                    path: path.clone(),
+                    scale: [1.0; 3],
+                    mesh,
+                };
+                let shape = to_parry(&spec, MeshPolicy::ConvexHull).unwrap().shape;
+                let poly = shape.as_convex_polyhedron().unwrap();
+                let hull = Hull::new(poly);
+                for _ in 0..5000 {
+                    let d = random_dir(&mut rng);
+                    let full = poly.points()[scan(poly.points(), d)].dot(d);
+                    let from = rng.random_range(0..hull.points().len()) as u32;
+                    let climbed = hull.points()[hull.climb(d, from) as usize].dot(d);
+                    assert!(
+                        full - climbed <= 1e-15,
+                        "{}: {full} vs {climbed}",
+                        path.display()
+                    );
+                }
+                hulls += 1;
+            }
+        }
+        assert!(hulls >= 20, "{hulls} hulls");
     }
 
     #[test]
@@ -475,7 +542,7 @@ mod tests {
             let shift = rng.random_range(-0.1..0.1);
             let p1 = Pose::translation(0.0, 0.0, 0.0);
             let p2 = Pose::translation(0.3, shift, 0.0);
-            let h = contact(&p1, &cyl, &p2, &cyl, 1.0).unwrap();
+            let h = contact(&p1, &cyl, &p2, &cyl, 1.0, Vector::ZERO).unwrap();
             assert!(h.dist <= 0.2 + 1e-12, "{}", h.dist);
             assert!(h.dist >= 0.2 - 1e-7, "{}", h.dist);
         }
@@ -492,6 +559,7 @@ mod tests {
             &Pose::IDENTITY,
             &cap,
             10.0,
+            Vector::ZERO,
         )
         .unwrap();
         assert!((h.dist - 0.7).abs() < 1e-12, "{}", h.dist);
@@ -505,6 +573,7 @@ mod tests {
             &Pose::IDENTITY,
             &cap,
             10.0,
+            Vector::ZERO,
         )
         .unwrap();
         assert!((h.dist + 0.05).abs() < 1e-9, "{}", h.dist);
@@ -514,7 +583,8 @@ mod tests {
             &ball,
             &Pose::IDENTITY,
             &cap,
-            1.0
+            1.0,
+            Vector::Y,
         )
         .is_none());
     }
@@ -529,6 +599,7 @@ mod tests {
             &Pose::translation(0.9, 0.2, -0.1),
             &b,
             1.0,
+            Vector::X,
         )
         .unwrap();
         assert!((h.dist + 0.1).abs() < 1e-9, "{}", h.dist);

@@ -38,9 +38,12 @@
 //!
 //! Candidates: every checked self pair, and the obstacles whose AABB gap to a body at `t = 0` is
 //! below `D(1) + margin + tolerance` of that body (the others cannot come within the margin
-//! anywhere on the segment). A pair whose AABB gap (a lower bound of its distance) already
-//! proves it clear for the rest of the segment, or whose narrow phase finds it beyond its reach
-//! over the rest, needs no further query. The segment is [`SegmentCheck::Safe`] when the earliest
+//! anywhere on the segment, by their AABB gap or bounding-volume bound). A pair whose lower
+//! bound (the larger of the AABB gap and the bounding capsule/sphere gap of `bounds.rs`) proves
+//! it clear for the rest of the segment, or whose narrow phase finds it beyond its reach over
+//! the rest, needs no further query; a pair whose lower bound alone proves it clear for at least
+//! a quarter of the rest advances on that bound (a horizon from a lower bound of the distance is
+//! as valid as one from the exact distance, only shorter) without a narrow-phase query. The segment is [`SegmentCheck::Safe`] when the earliest
 //! horizon reaches 1, and [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance`
 //! (default 1e-6 m) of the margin (every pair is proven on `[0, t_start]`): configurations closer
 //! than `margin + tolerance` are reported unsafe, so the check is conservative by at most
@@ -51,10 +54,15 @@
 //! `interval_resolution` (a report for people and repair, not part of the certificate); samples
 //! that the motion bound proves still too close are skipped without a query, with the same result.
 
-use crate::clearance::{aabb_gap, Scratch, Witness};
+use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
 use crate::world::CollisionWorld;
+use parry3d_f64::math::Vector;
 use prophet_ik::Motion;
+
+/// A pair whose bounding-volume lower bound alone proves it clear for at least this fraction of
+/// the rest of the segment advances on that bound without a narrow-phase query.
+const BOUND_STEP_FRACTION: f64 = 0.25;
 
 /// Settings of the certified segment check.
 #[derive(Debug, Clone, PartialEq)]
@@ -137,6 +145,8 @@ struct PairHorizon {
     obstacle: Option<usize>,
     other: Option<usize>,
     horizon: f64,
+    /// The pair's last normal in the first body's frame (GJK's start at the next query).
+    normal: Option<Vector>,
 }
 
 /// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
@@ -287,11 +297,15 @@ impl CollisionWorld {
                 &s.aabbs[bi],
                 || whole,
                 |o| {
+                    if self.obstacle_bound(s, bi, o) >= whole {
+                        return true;
+                    }
                     pairs.push(PairHorizon {
                         body: bi,
                         obstacle: Some(o),
                         other: None,
                         horizon: 0.0,
+                        normal: None,
                     });
                     true
                 },
@@ -303,6 +317,7 @@ impl CollisionWorld {
                 obstacle: None,
                 other: Some(j as usize),
                 horizon: 0.0,
+                normal: None,
             });
         }
         // Bodies placed (pose, AABB, motion bound) at the current `t`: only those of the pairs
@@ -332,25 +347,38 @@ impl CollisionWorld {
                 }
                 let (a, b, a_s) = self.pair_speed(s, p.body, p.other);
                 let rest = 1.0 - t;
-                let other_aabb = match (p.obstacle, p.other) {
-                    (Some(o), _) => &self.obstacles[o].aabb,
-                    (None, Some(j)) => &s.aabbs[j],
+                // The bounding volumes bound the distance from below (`bounds.rs`): when the
+                // bound keeps the pair clear for the rest of the segment, or for a good part of
+                // it, no exact distance is needed now.
+                let g = match (p.obstacle, p.other) {
+                    (Some(o), _) => self.obstacle_bound(s, p.body, o),
+                    (None, Some(j)) => self.self_bound(s, p.body, j),
                     (None, None) => unreachable!("a pair has an obstacle or a second body"),
                 };
-                // The AABB gap bounds the distance from below: when it keeps the pair clear
-                // for the rest of the segment, no exact distance is needed.
-                let g = aabb_gap(&s.aabbs[p.body], other_aabb);
-                if g > 0.0 && g - margin > tol && step_for(a, b, a_s, g - margin) >= rest {
-                    p.horizon = f64::INFINITY;
-                    continue;
+                if g > 0.0 && g - margin > tol {
+                    let step = step_for(a, b, a_s, g - margin);
+                    if step >= rest {
+                        p.horizon = f64::INFINITY;
+                        continue;
+                    }
+                    if step >= BOUND_STEP_FRACTION * rest {
+                        p.horizon = t + step;
+                        next = next.min(p.horizon);
+                        continue;
+                    }
                 }
                 let cutoff = reach_in(a, b, a_s, rest) + margin + tol;
+                let pose = s.poses[p.body];
+                let guess = p.normal.map(|n| pose.rotation * n);
                 let (hit, owner) = match (p.obstacle, p.other) {
                     (Some(o), _) => (
-                        self.body_obstacle(p.body, &s.poses[p.body], o, cutoff),
+                        self.body_obstacle_from(p.body, &pose, o, cutoff, guess),
                         Body::Obstacle(o),
                     ),
-                    (None, Some(j)) => (self.body_body(p.body, j, s, cutoff), self.bodies[j].owner),
+                    (None, Some(j)) => (
+                        self.body_body_from(p.body, j, s, cutoff, guess),
+                        self.bodies[j].owner,
+                    ),
                     (None, None) => unreachable!("a pair has an obstacle or a second body"),
                 };
                 let Some(h) = hit else {
@@ -358,6 +386,7 @@ impl CollisionWorld {
                     p.horizon = f64::INFINITY;
                     continue;
                 };
+                p.normal = Some(pose.rotation.inverse() * h.n);
                 if h.dist < seen {
                     seen = h.dist;
                     seen_t = t;
@@ -426,6 +455,7 @@ impl CollisionWorld {
     ) -> f64 {
         let mut t = t0;
         let mut invalid_before = t0;
+        let mut prev: Option<Violation> = None;
         while t < 1.0 {
             t = (t + settings.interval_resolution).min(1.0);
             if t < invalid_before {
@@ -437,9 +467,25 @@ impl CollisionWorld {
             let q = std::mem::take(&mut s.q);
             self.place_bodies(&q, s);
             s.q = q;
-            let Some(v) = self.first_violation(s, margin) else {
+            // The pair that was too close at the previous sample usually still is: check it
+            // first (any pair closer than the margin makes the sample invalid).
+            let again = prev.and_then(|v: Violation| {
+                let hit = match v.other_body {
+                    Some(j) => self.body_body(v.body, j, s, margin),
+                    None => match v.other {
+                        Body::Obstacle(o) => {
+                            self.body_obstacle(v.body, &s.poses[v.body], o, margin)
+                        }
+                        _ => None,
+                    },
+                };
+                hit.filter(|h| h.dist < margin)
+                    .map(|hit| Violation { hit, ..v })
+            });
+            let Some(v) = again.or_else(|| self.first_violation(s, margin)) else {
                 return t;
             };
+            prev = Some(v);
             // A body inside a non-convex mesh has a negative distance that is not the gap to
             // the surface: no skip.
             let inside_mesh = matches!(v.other, Body::Obstacle(o) if !self.obstacles[o].convex)
@@ -447,7 +493,9 @@ impl CollisionWorld {
             if inside_mesh || v.hit.dist.is_nan() {
                 continue;
             }
-            self.body_speeds(s, qa, qb);
+            for bi in std::iter::once(v.body).chain(v.other_body) {
+                self.body_speed(s, bi, qa, qb);
+            }
             let (a, b, a_s) = self.pair_speed(s, v.body, v.other_body);
             let gap = margin - v.hit.dist.max(0.0);
             if gap > 0.0 {

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use nalgebra::Isometry3;
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::Pose;
+use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d_f64::shape::SharedShape;
 use prophet_ik::Chain;
@@ -75,6 +75,8 @@ pub struct ObstacleEntry {
     pub convex: bool,
     /// The convex form for the narrow phase (`narrow.rs`); `None` for a non-convex mesh.
     pub(crate) core: Option<Convex>,
+    /// World bounding sphere (centre, radius) for the lower bounds of `bounds.rs`.
+    pub(crate) sphere: (Vector, f64),
 }
 
 /// The robot, its collision bodies, the obstacles and the checked pairs. `Send + Sync`; every
@@ -270,6 +272,7 @@ impl CollisionWorld {
         o.pose = pose;
         o.world = to_pose(&(pose * o.local));
         o.aabb = o.shape.compute_aabb(&o.world);
+        o.sphere = bounding_sphere(&o.shape, &o.world);
         self.rebuild();
         Ok(())
     }
@@ -305,6 +308,7 @@ impl CollisionWorld {
         })?;
         let world = to_pose(&(pose * ps.local));
         let aabb = ps.shape.compute_aabb(&world);
+        let sphere = bounding_sphere(&ps.shape, &world);
         let core = if ps.convex {
             Convex::of(&ps.shape)
         } else {
@@ -320,6 +324,7 @@ impl CollisionWorld {
             aabb,
             convex: ps.convex,
             core,
+            sphere,
         });
         Ok(())
     }
@@ -344,6 +349,12 @@ impl CollisionWorld {
             })
             .collect();
     }
+}
+
+/// World bounding sphere of a shape at a pose.
+fn bounding_sphere(shape: &SharedShape, pose: &Pose) -> (Vector, f64) {
+    let b = shape.compute_bounding_sphere(pose);
+    (b.center(), b.radius() * (1.0 + 1e-12) + 1e-12)
 }
 
 /// Shares one world between threads.
