@@ -1,0 +1,13 @@
+//! With the `train` feature, binaries, tests and benchmarks of this crate find libtorch at run
+//! time through an rpath to `$LIBTORCH/lib` (scripts/libtorch.sh sets LIBTORCH), so that they
+//! run without LD_LIBRARY_PATH.
+
+fn main() {
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    if std::env::var_os("CARGO_FEATURE_TRAIN").is_some() {
+        if let Some(dir) = std::env::var_os("LIBTORCH") {
+            let lib = std::path::Path::new(&dir).join("lib");
+            println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
+        }
+    }
+}

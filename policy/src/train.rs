@@ -1,0 +1,413 @@
+//! The training loop (feature `train`): any [`Environment`], any [`Learner`], a FIFO replay
+//! memory, periodic deterministic evaluation on a freshly built evaluation environment, and the
+//! learning curve as CSV and PNG.
+//!
+//! One environment step, then (after `warmup_steps` of uniformly random actions) one gradient
+//! update per step from a uniform batch of the memory. Episodes end on termination (the
+//! transition stored as terminal: no bootstrapping) or on truncation (stored as not terminal:
+//! the learner bootstraps from the next observation).
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::algo::Learner;
+use crate::environment::{Environment, Outcome};
+use crate::memory::{Batch, FifoBank, MemoryError, TransitionRef};
+
+/// How a training run goes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainSettings {
+    /// Environment steps in total.
+    pub steps: u64,
+    /// Mini-batch size (paper: N = 256).
+    pub batch_size: usize,
+    /// Steps of uniformly random actions before the learner acts and updates.
+    pub warmup_steps: u64,
+    /// Gradient updates per environment step once warm.
+    pub updates_per_step: usize,
+    /// Capacity of the FIFO replay memory.
+    pub memory_capacity: usize,
+    /// Evaluate every this many steps (and once at the end); 0 evaluates at the end only.
+    pub eval_every: u64,
+    /// Deterministic episodes per evaluation.
+    pub eval_episodes: usize,
+    /// The running training success rate is over this many last episodes.
+    pub success_window: usize,
+    /// Seeds the action noise, the warm-up actions and the batch draws.
+    pub seed: u64,
+}
+
+impl Default for TrainSettings {
+    fn default() -> Self {
+        TrainSettings {
+            steps: 100_000,
+            batch_size: 256,
+            warmup_steps: 1_000,
+            updates_per_step: 1,
+            memory_capacity: 1_000_000,
+            eval_every: 5_000,
+            eval_episodes: 20,
+            success_window: 100,
+            seed: 0,
+        }
+    }
+}
+
+impl TrainSettings {
+    pub fn validate(&self) -> Result<(), TrainError> {
+        let bad = |name: &'static str, reason: &'static str| {
+            Err(TrainError::InvalidSetting { name, reason })
+        };
+        if self.steps == 0 {
+            return bad("steps", "must be at least 1");
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1");
+        }
+        if self.memory_capacity == 0 {
+            return bad("memory_capacity", "must be at least 1");
+        }
+        if self.eval_episodes == 0 {
+            return bad("eval_episodes", "must be at least 1");
+        }
+        if self.success_window == 0 {
+            return bad("success_window", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Why a training run could not start or went wrong.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainError {
+    #[error("training setting {name}: {reason}")]
+    InvalidSetting {
+        name: &'static str,
+        reason: &'static str,
+    },
+    #[error(
+        "the environment has observation_dim {env_obs} / action_dim {env_action}, \
+         the learner {learner_obs} / {learner_action}"
+    )]
+    DimensionMismatch {
+        env_obs: usize,
+        env_action: usize,
+        learner_obs: usize,
+        learner_action: usize,
+    },
+    #[error("replay memory: {0}")]
+    Memory(#[from] MemoryError),
+    #[error("{path}: {message}")]
+    Output { path: String, message: String },
+}
+
+impl TrainError {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            TrainError::InvalidSetting { .. } => "invalid_setting",
+            TrainError::DimensionMismatch { .. } => "dimension_mismatch",
+            TrainError::Memory(_) => "memory",
+            TrainError::Output { .. } => "output",
+        }
+    }
+}
+
+/// The result of deterministic evaluation episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    pub episodes: usize,
+    pub reached: usize,
+    pub collided: usize,
+    pub mean_return: f64,
+    pub mean_length: f64,
+}
+
+impl Evaluation {
+    pub fn success_rate(&self) -> f64 {
+        self.reached as f64 / self.episodes.max(1) as f64
+    }
+}
+
+/// One row of the learning curve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub step: u64,
+    pub episodes: u64,
+    pub updates: u64,
+    /// Success over the last `success_window` training episodes (0 before the first ends).
+    pub train_success: f64,
+    pub eval_success: f64,
+    pub eval_return: f64,
+    pub seconds: f64,
+}
+
+/// What the loop reports on every step (for progress bars and logs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub step: u64,
+    pub episodes: u64,
+    pub updates: u64,
+    pub train_success: f64,
+    /// The evaluation made on this step, if any.
+    pub evaluation: Option<Evaluation>,
+}
+
+/// A finished run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainReport {
+    pub curve: Vec<CurvePoint>,
+    pub episodes: u64,
+    pub updates: u64,
+    pub seconds: f64,
+    /// The last evaluation (at the final step).
+    pub final_evaluation: Evaluation,
+}
+
+/// Runs `episodes` deterministic episodes of `learner` in `env`.
+pub fn evaluate(
+    learner: &dyn Learner,
+    env: &mut dyn Environment,
+    episodes: usize,
+    rng: &mut ChaCha8Rng,
+) -> Evaluation {
+    let (mut reached, mut collided, mut total_return, mut total_length) = (0, 0, 0.0, 0u64);
+    for _ in 0..episodes {
+        let mut obs = env.reset();
+        loop {
+            let action = learner.act(&obs, false, rng);
+            let step = env.step(&action);
+            total_return += f64::from(step.reward);
+            total_length += 1;
+            obs = step.observation;
+            match step.outcome {
+                Outcome::Running => {}
+                Outcome::Reached => {
+                    reached += 1;
+                    break;
+                }
+                Outcome::Collided => {
+                    collided += 1;
+                    break;
+                }
+                Outcome::TimeLimit => break,
+            }
+        }
+    }
+    Evaluation {
+        episodes,
+        reached,
+        collided,
+        mean_return: total_return / episodes.max(1) as f64,
+        mean_length: total_length as f64 / episodes.max(1) as f64,
+    }
+}
+
+/// Trains `learner` in `env` for `settings.steps` steps.
+///
+/// `make_eval_env` builds the evaluation environment afresh for each evaluation, so that every
+/// evaluation meets the same held-out episodes. `observer` sees every step.
+pub fn train(
+    learner: &mut dyn Learner,
+    env: &mut dyn Environment,
+    make_eval_env: &mut dyn FnMut() -> Box<dyn Environment>,
+    settings: &TrainSettings,
+    observer: &mut dyn FnMut(&Progress),
+) -> Result<TrainReport, TrainError> {
+    settings.validate()?;
+    let (obs_dim, action_dim) = (env.observation_dim(), env.action_dim());
+    if (obs_dim, action_dim) != (learner.observation_dim(), learner.action_dim()) {
+        return Err(TrainError::DimensionMismatch {
+            env_obs: obs_dim,
+            env_action: action_dim,
+            learner_obs: learner.observation_dim(),
+            learner_action: learner.action_dim(),
+        });
+    }
+    let started = Instant::now();
+    // Separate streams, so that changing how often one is drawn leaves the others alone.
+    let mut act_rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    act_rng.set_stream(1);
+    let mut batch_rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    batch_rng.set_stream(2);
+    let mut update_rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    update_rng.set_stream(3);
+    let mut eval_rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    eval_rng.set_stream(4);
+
+    let mut memory = FifoBank::new(settings.memory_capacity)?;
+    let mut batch = Batch::with_capacity(obs_dim, action_dim, settings.batch_size);
+    let mut window: VecDeque<bool> = VecDeque::with_capacity(settings.success_window);
+    let (mut episodes, mut updates) = (0u64, 0u64);
+    let mut curve = Vec::new();
+    let mut final_evaluation = None;
+    let mut obs = env.reset();
+    for step in 1..=settings.steps {
+        let action: Vec<f32> = if step <= settings.warmup_steps {
+            (0..action_dim)
+                .map(|_| act_rng.random_range(-1.0f32..=1.0))
+                .collect()
+        } else {
+            learner.act(&obs, true, &mut act_rng)
+        };
+        let result = env.step(&action);
+        memory.push_ref(TransitionRef {
+            obs: &obs,
+            action: &action,
+            reward: result.reward,
+            next_obs: &result.observation,
+            terminated: result.outcome.terminated(),
+            reached: result.outcome == Outcome::Reached,
+        })?;
+        if result.outcome.done() {
+            episodes += 1;
+            if window.len() == settings.success_window {
+                window.pop_front();
+            }
+            window.push_back(result.outcome == Outcome::Reached);
+            obs = env.reset();
+        } else {
+            obs = result.observation;
+        }
+        if step > settings.warmup_steps {
+            for _ in 0..settings.updates_per_step {
+                memory.sample_into(&mut batch_rng, settings.batch_size, &mut batch)?;
+                learner.update(&batch, &mut update_rng);
+                updates += 1;
+            }
+        }
+        let train_success = if window.is_empty() {
+            0.0
+        } else {
+            window.iter().filter(|&&s| s).count() as f64 / window.len() as f64
+        };
+        let due =
+            step == settings.steps || (settings.eval_every > 0 && step % settings.eval_every == 0);
+        let evaluation = due.then(|| {
+            let mut eval_env = make_eval_env();
+            evaluate(
+                &*learner,
+                eval_env.as_mut(),
+                settings.eval_episodes,
+                &mut eval_rng,
+            )
+        });
+        if let Some(e) = evaluation {
+            curve.push(CurvePoint {
+                step,
+                episodes,
+                updates,
+                train_success,
+                eval_success: e.success_rate(),
+                eval_return: e.mean_return,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+            final_evaluation = Some(e);
+        }
+        observer(&Progress {
+            step,
+            episodes,
+            updates,
+            train_success,
+            evaluation,
+        });
+    }
+    Ok(TrainReport {
+        curve,
+        episodes,
+        updates,
+        seconds: started.elapsed().as_secs_f64(),
+        final_evaluation: final_evaluation.expect("the last step evaluates"),
+    })
+}
+
+/// The learning curve as CSV: a header line, then one line per evaluation.
+pub fn curve_csv(curve: &[CurvePoint]) -> String {
+    let mut out =
+        String::from("step,episodes,updates,train_success,eval_success,eval_return,seconds\n");
+    for p in curve {
+        out.push_str(&format!(
+            "{},{},{},{:.4},{:.4},{:.4},{:.3}\n",
+            p.step,
+            p.episodes,
+            p.updates,
+            p.train_success,
+            p.eval_success,
+            p.eval_return,
+            p.seconds
+        ));
+    }
+    out
+}
+
+/// Writes [`curve_csv`] to `path`.
+pub fn write_curve_csv(curve: &[CurvePoint], path: &Path) -> Result<(), TrainError> {
+    std::fs::write(path, curve_csv(curve)).map_err(|e| TrainError::Output {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Plots evaluation and training success against steps as a PNG (800 x 500).
+///
+/// Text needs a system sans-serif font (plotters' `ttf` backend, through fontconfig).
+pub fn plot_curve(curve: &[CurvePoint], title: &str, path: &Path) -> Result<(), TrainError> {
+    use plotters::prelude::*;
+    let output = |e: &dyn std::fmt::Display| TrainError::Output {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| output(&e))?;
+    let max_step = curve.iter().map(|p| p.step).max().unwrap_or(1).max(1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0u64..max_step, 0f64..1.0f64)
+        .map_err(|e| output(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("success rate")
+        .draw()
+        .map_err(|e| output(&e))?;
+    let series = [
+        (
+            "evaluation success",
+            BLUE,
+            curve
+                .iter()
+                .map(|p| (p.step, p.eval_success))
+                .collect::<Vec<_>>(),
+        ),
+        (
+            "training success (window)",
+            RED,
+            curve.iter().map(|p| (p.step, p.train_success)).collect(),
+        ),
+    ];
+    for (label, color, points) in series {
+        chart
+            .draw_series(LineSeries::new(points, color.stroke_width(2)))
+            .map_err(|e| output(&e))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| output(&e))?;
+    root.present().map_err(|e| output(&e))?;
+    Ok(())
+}
