@@ -150,9 +150,11 @@ fn main() {
                 in_server.push(answer.timings.total_us);
             }
             let (i50, i99, _) = percentiles(inproc);
-            let (c50, c99, _) = percentiles(ipc);
+            let (c50, c99, _) = percentiles(ipc.clone());
+            let added: Vec<f64> = ipc.iter().zip(&in_server).map(|(a, b)| a - b).collect();
             let (s50, _, _) = percentiles(in_server);
-            println!("near-start joint goal: in-process p50 {i50:.1} us, p99 {i99:.1} us; over IPC p50 {c50:.1} us, p99 {c99:.1} us; IPC adds {:.1} us at p50; the planner's own time inside the server p50 {s50:.1} us", c50 - i50);
+            let (a50, a99, _) = percentiles(added);
+            println!("near-start joint goal: in-process p50 {i50:.1} us, p99 {i99:.1} us; over IPC p50 {c50:.1} us, p99 {c99:.1} us; IPC adds {:.1} us at p50; the planner's own time inside the server p50 {s50:.1} us; round trip minus that, p50 {a50:.1} us, p99 {a99:.1} us", c50 - i50);
         }
         // 4. Throughput: 4 client threads, each its own client port, near-start goals.
         let per = if test_mode { 50 } else { n / 4 };

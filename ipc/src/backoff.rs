@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 /// Settings of a [`Backoff`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BackoffSettings {
-    /// Yield-spin this long after the last activity (default 200 us).
+    /// Yield-spin this long after the last activity (default 500 us).
     pub spin: Duration,
     /// Then sleep `first_sleep`, doubling up to `max_sleep` (defaults 20 us, 1 ms).
     pub first_sleep: Duration,
@@ -18,7 +18,7 @@ pub struct BackoffSettings {
 impl Default for BackoffSettings {
     fn default() -> Self {
         BackoffSettings {
-            spin: Duration::from_micros(200),
+            spin: Duration::from_micros(500),
             first_sleep: Duration::from_micros(20),
             max_sleep: Duration::from_millis(1),
         }

@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::messages::{
     read_str, Request, RequestKind, Response, Stats, Status, Timings, TrajectoryPoint, MAX_CHUNKS,
-    MAX_DOF, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+    MAX_DOF, MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
 };
 use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
 
@@ -40,9 +40,12 @@ impl Default for ClientSettings {
             service: DEFAULT_SERVICE.to_string(),
             timeout: Duration::from_secs(10),
             retry_interval: Duration::from_millis(10),
+            // Plans take 50 us to a few ms: spin through the common case, then poll every
+            // 200 us at most, so that a long plan is not overslept by much.
             backoff: BackoffSettings {
-                spin: Duration::from_micros(100),
-                ..Default::default()
+                spin: Duration::from_micros(500),
+                first_sleep: Duration::from_micros(20),
+                max_sleep: Duration::from_micros(200),
             },
             dead_server_check: Duration::from_millis(250),
         }
@@ -309,8 +312,7 @@ impl Client {
             if pending.number_of_server_connections() > 0 {
                 server_seen = true;
                 let mut backoff = Backoff::new(self.settings.backoff);
-                let mut chunks: Vec<Option<Box<Response>>> = Vec::new();
-                let mut got = 0usize;
+                let mut answer: Option<Assembly> = None;
                 let mut last_cleanup = Instant::now();
                 loop {
                     let mut progressed = false;
@@ -320,14 +322,17 @@ impl Client {
                     })? {
                         progressed = true;
                         let r: &Response = resp.payload();
-                        check_chunk(id, r, &chunks)?;
-                        if chunks.is_empty() {
-                            chunks = vec![None; r.chunk_count as usize];
-                        }
-                        chunks[r.chunk_index as usize] = Some(Box::new(*r));
-                        got += 1;
-                        if got == chunks.len() {
-                            return assemble(id, chunks);
+                        let done = match &mut answer {
+                            None => {
+                                let a = Assembly::first(id, r)?;
+                                let done = a.is_complete();
+                                answer = Some(a);
+                                done
+                            }
+                            Some(a) => a.add(id, r)?,
+                        };
+                        if done {
+                            return Ok(answer.take().expect("assembled").finish());
                         }
                     }
                     if progressed {
@@ -373,7 +378,96 @@ fn protocol(id: u64, message: impl Into<String>) -> ClientError {
     }
 }
 
-fn check_chunk(id: u64, r: &Response, chunks: &[Option<Box<Response>>]) -> Result<(), ClientError> {
+/// An answer being reassembled from its chunks (header fields from the first chunk that
+/// arrived; every chunk repeats them).
+struct Assembly {
+    reply: Reply,
+    chunk_count: usize,
+    seen: Vec<bool>,
+    received: usize,
+    points_received: usize,
+}
+
+impl Assembly {
+    fn first(id: u64, r: &Response) -> Result<Assembly, ClientError> {
+        check_chunk(id, r)?;
+        let status = Status::from_u32(r.status)
+            .ok_or_else(|| protocol(id, format!("unknown status {}", r.status)))?;
+        let dof = r.dof as usize;
+        let mut a = Assembly {
+            reply: Reply {
+                id,
+                status,
+                detail: read_str(&r.detail).unwrap_or("").to_string(),
+                goal_index: usize::try_from(r.goal_index).ok(),
+                candidates: r.candidates,
+                waypoints: r.waypoints,
+                min_clearance: r.min_clearance,
+                duration: r.duration,
+                timings: r.timings,
+                stats: r.stats,
+                source: read_str(&r.source).unwrap_or("").to_string(),
+                joint_names: r.joint_names[..dof]
+                    .iter()
+                    .map(|n| read_str(n).unwrap_or("").to_string())
+                    .collect(),
+                dof,
+                points: vec![TrajectoryPoint::ZERO; r.point_count as usize],
+            },
+            chunk_count: r.chunk_count as usize,
+            seen: vec![false; r.chunk_count as usize],
+            received: 0,
+            points_received: 0,
+        };
+        a.add(id, r)?;
+        Ok(a)
+    }
+
+    /// Adds a chunk; true when the answer is complete.
+    fn add(&mut self, id: u64, r: &Response) -> Result<bool, ClientError> {
+        check_chunk(id, r)?;
+        let (index, first, n) = (
+            r.chunk_index as usize,
+            r.first_point as usize,
+            r.chunk_points as usize,
+        );
+        if r.chunk_count as usize != self.chunk_count
+            || r.point_count as usize != self.reply.points.len()
+            || self.seen[index]
+            || first + n > self.reply.points.len()
+        {
+            return Err(protocol(
+                id,
+                format!("inconsistent chunk {index} of {}", self.chunk_count),
+            ));
+        }
+        self.seen[index] = true;
+        self.received += 1;
+        self.points_received += n;
+        self.reply.points[first..first + n].copy_from_slice(&r.points[..n]);
+        if self.is_complete() && self.points_received != self.reply.points.len() {
+            return Err(protocol(
+                id,
+                format!(
+                    "{} points of {}",
+                    self.points_received,
+                    self.reply.points.len()
+                ),
+            ));
+        }
+        Ok(self.is_complete())
+    }
+
+    fn is_complete(&self) -> bool {
+        self.received == self.chunk_count
+    }
+
+    fn finish(self) -> Reply {
+        self.reply
+    }
+}
+
+fn check_chunk(id: u64, r: &Response) -> Result<(), ClientError> {
     if r.version != PROTOCOL_VERSION {
         return Err(protocol(id, format!("version {}", r.version)));
     }
@@ -387,54 +481,11 @@ fn check_chunk(id: u64, r: &Response, chunks: &[Option<Box<Response>>]) -> Resul
             format!("chunk {} of {}", r.chunk_index, count),
         ));
     }
-    if !chunks.is_empty() && (chunks.len() != count || chunks[r.chunk_index as usize].is_some()) {
-        return Err(protocol(
-            id,
-            format!("inconsistent chunk {} of {}", r.chunk_index, count),
-        ));
-    }
-    if r.dof as usize > MAX_DOF || r.chunk_points as usize > POINTS_PER_CHUNK {
-        return Err(protocol(id, "dof or chunk points beyond capacity"));
+    if r.dof as usize > MAX_DOF
+        || r.chunk_points as usize > POINTS_PER_CHUNK
+        || r.point_count as usize > MAX_POINTS
+    {
+        return Err(protocol(id, "dof or points beyond capacity"));
     }
     Ok(())
-}
-
-fn assemble(id: u64, chunks: Vec<Option<Box<Response>>>) -> Result<Reply, ClientError> {
-    let chunks: Vec<Box<Response>> = chunks.into_iter().flatten().collect();
-    let head = &chunks[0];
-    let status = Status::from_u32(head.status)
-        .ok_or_else(|| protocol(id, format!("unknown status {}", head.status)))?;
-    let mut points = Vec::with_capacity(head.point_count as usize);
-    for c in &chunks {
-        if c.first_point as usize != points.len() {
-            return Err(protocol(id, "chunks out of order"));
-        }
-        points.extend_from_slice(&c.points[..c.chunk_points as usize]);
-    }
-    if points.len() != head.point_count as usize {
-        return Err(protocol(
-            id,
-            format!("{} points of {}", points.len(), head.point_count),
-        ));
-    }
-    let dof = head.dof as usize;
-    Ok(Reply {
-        id,
-        status,
-        detail: read_str(&head.detail).unwrap_or("").to_string(),
-        goal_index: usize::try_from(head.goal_index).ok(),
-        candidates: head.candidates,
-        waypoints: head.waypoints,
-        min_clearance: head.min_clearance,
-        duration: head.duration,
-        timings: head.timings,
-        stats: head.stats,
-        source: read_str(&head.source).unwrap_or("").to_string(),
-        joint_names: head.joint_names[..dof]
-            .iter()
-            .map(|n| read_str(n).unwrap_or("").to_string())
-            .collect(),
-        dof,
-        points,
-    })
 }
