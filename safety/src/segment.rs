@@ -124,7 +124,7 @@ pub enum SegmentCheck {
         steps: usize,
     },
     /// Some configuration in `[t_start, t_end]` may come closer than `margin`; `witness` is the
-    /// pair at `t_start`.
+    /// closest (deepest) pair at `t_start`.
     Unsafe {
         t_start: f64,
         t_end: f64,
@@ -394,8 +394,12 @@ impl CollisionWorld {
                 }
                 let gap = h.dist - margin;
                 if gap <= tol {
-                    unsafe_hit = Some(self.witness(p.body, owner, &h));
-                    break;
+                    // The witness is the deepest pair at `t`: the pairs not re-evaluated here
+                    // are proven at least `margin` apart, so only the others can be deeper.
+                    if unsafe_hit.map_or(true, |w| h.dist < w.distance) {
+                        unsafe_hit = Some(self.witness(p.body, owner, &h));
+                    }
+                    continue;
                 }
                 p.horizon = t + step_for(a, b, a_s, gap);
                 next = next.min(p.horizon);
