@@ -416,10 +416,38 @@ fn shipped_generated_scenes_are_what_the_generator_writes_for_their_seed() {
         let g = generate(family, seed, index, &dir, &GeneratorSettings::default()).unwrap();
         let shipped = std::fs::read_to_string(dir.join(meta["scene"].as_str().unwrap())).unwrap();
         assert_eq!(g.scene_json(), shipped, "{}", p.display());
-        assert_eq!(g.meta_json(), std::fs::read_to_string(&p).unwrap());
+        // The witnesses (IK joints, paths) are computed: compare them as numbers, so that a
+        // change in the last bits of the kinematics does not count as a different scene.
+        let made: serde_json::Value = serde_json::from_str(&g.meta_json()).unwrap();
+        assert_json_close(&made, &meta, 1e-9, &p.display().to_string());
         checked += 1;
     }
     assert!(checked >= 12, "{checked} generated scenes checked");
+}
+
+/// `a` and `b` have the same structure, equal strings and booleans, and numbers within `tol`.
+fn assert_json_close(a: &serde_json::Value, b: &serde_json::Value, tol: f64, at: &str) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!((x - y).abs() <= tol, "{at}: {x} vs {y}");
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}: array lengths");
+            for (i, (x, y)) in x.iter().zip(y).enumerate() {
+                assert_json_close(x, y, tol, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            let keys = |m: &serde_json::Map<String, Value>| m.keys().cloned().collect::<Vec<_>>();
+            assert_eq!(keys(x), keys(y), "{at}: keys");
+            for (k, v) in x {
+                assert_json_close(v, &y[k], tol, &format!("{at}.{k}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
 }
 
 /// Writes the generated scenes shipped in `scenes/ur10/` (2 per family, seed 1). Run by hand:
