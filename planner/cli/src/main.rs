@@ -34,6 +34,8 @@ enum Command {
     Serve(cli::serve::ServeArgs),
     /// Send a request to `prophet serve`: plan (same output and exit codes as `plan`), update, stats.
     Client(cli::client::ClientArgs),
+    /// Train a policy: `prophet train --algo td3 --scenes FAMILY|FILES --steps N -o DIR`.
+    Train(cli::train::TrainArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Command::Scenes(args) => cli::scenes::run(args),
         Command::Serve(args) => cli::serve::run(args),
         Command::Client(args) => cli::client::run(args),
+        Command::Train(args) => cli::train::run(args),
     };
     result.unwrap_or_else(|e| e.report())
 }

@@ -11,3 +11,4 @@ pub mod ik;
 pub mod plan;
 pub mod scenes;
 pub mod serve;
+pub mod train;
