@@ -23,9 +23,10 @@
 //! plan) at the same margin; paths the safety crate's SQP returns, or that a source hands over,
 //! are certified in step 4 or 5 like any other.
 //!
-//! Without a policy plugged in, the straight lines to the candidates are tried before the
-//! approach chains are computed (the optimiser would return the first free one anyway), so an
-//! open scene pays for no approach chain.
+//! Without a policy plugged in, the straight line to each candidate is tried as soon as the
+//! candidate is known to be collision-free, nearest first, before farther IK solutions are
+//! checked and before any approach chain is computed (the optimiser would return the first free
+//! line anyway), so an open scene pays for neither.
 //!
 //! # Budget
 //! Sources get the budget minus [`PlannerSettings::final_reserve`]; the certification and timing
@@ -265,6 +266,16 @@ pub struct Candidate {
     /// certified. Empty for joint goals, or when the first back-off step is blocked. Narrow
     /// openings (shelves, bins, windows) are entered along this chain.
     pub approach: Vec<Vec<f64>>,
+}
+
+/// What [`Planner::candidates`] found.
+struct Candidates {
+    candidates: Vec<Candidate>,
+    failures: Vec<GoalFailure>,
+    /// A certified straight line to one of `candidates` (when asked to try them).
+    direct: Option<FoundPath>,
+    /// Time spent on those straight lines.
+    line_time: Duration,
 }
 
 /// A found path: waypoints from the start to `candidates[candidate]`.
@@ -660,30 +671,40 @@ impl Planner {
         timings.validate = t0.elapsed();
 
         // 2. Goals to candidates.
+        // (With the built-in optimiser first, the straight lines to the candidates are tried
+        // while they are found: what the optimiser tries first, before paying for approach
+        // chains or for checking farther IK solutions.)
+        let ctx = Context {
+            world,
+            margin,
+            settings: &self.settings,
+        };
         let t_ik = Instant::now();
-        let (mut candidates, failures) = self.candidates(world, start, goals, margin)?;
-        timings.ik = t_ik.elapsed();
+        let Candidates {
+            mut candidates,
+            failures,
+            direct,
+            line_time,
+        } = self.candidates(
+            world,
+            start,
+            goals,
+            margin,
+            self.optimizer_first.then_some((&ctx, source_deadline)),
+        )?;
+        timings.ik = t_ik.elapsed().saturating_sub(line_time);
+        timings.path = line_time;
         result.candidates = candidates.len();
         if candidates.is_empty() {
             return finish(result, timings, PlanStatus::InvalidGoal { failures });
         }
 
         // 3. Path sources.
-        let ctx = Context {
-            world,
-            margin,
-            settings: &self.settings,
-        };
         let t_path = Instant::now();
         let mut tried = Vec::new();
-        let mut found = None;
-        if self.optimizer_first {
-            // What the optimiser tries first, before paying for approach chains.
-            found = straight_line(&ctx, start, &candidates, source_deadline)
-                .map(|f| (OptimizerSource.name(), f));
-            if found.is_some() {
-                tried.push(OptimizerSource.name().to_string());
-            }
+        let mut found = direct.map(|f| (OptimizerSource.name(), f));
+        if found.is_some() {
+            tried.push(OptimizerSource.name().to_string());
         }
         if found.is_none() {
             let t_chains = Instant::now();
@@ -700,7 +721,7 @@ impl Planner {
                 }
             }
         }
-        timings.path = t_path.elapsed();
+        timings.path += t_path.elapsed();
         let Some((name, mut f)) = found else {
             return finish(result, timings, PlanStatus::NoPath { tried });
         };
@@ -724,11 +745,12 @@ impl Planner {
 
         // 5. Time, sample, certify the samples.
         let t_time = Instant::now();
-        let timed = self
-            .time_and_certify(world, &f.path, margin, deadline)
-            // The budget is a promise: a trajectory finished after it is not returned.
-            .filter(|_| Instant::now() <= deadline);
-        timings.timing = t_time.elapsed();
+        let timed = self.time_and_certify(world, &f.path, margin, deadline);
+        // The budget is a promise: a trajectory finished after it is not returned. The check
+        // and the reported total use the same instant (what follows only moves values).
+        let done = Instant::now();
+        let timed = timed.filter(|_| done <= deadline);
+        timings.timing = done - t_time;
         let Some((trajectory, min_clearance)) = timed else {
             tried.push(if Instant::now() >= deadline {
                 "timing (budget spent)".into()
@@ -746,79 +768,63 @@ impl Planner {
             name.to_string()
         });
         result.min_clearance = Some(min_clearance);
-        finish(result, timings, PlanStatus::Solved)
+        timings.total = done - t0;
+        result.timings = timings;
+        Ok(result)
     }
 
     /// Collision-free joint-goal candidates of every goal, nearest to the start first, and the
     /// reason each unusable goal failed.
+    ///
+    /// IK solutions of all goals are ranked by joint distance from the start first and checked
+    /// for collision in that order, at most `max_candidates_per_goal` valid ones per goal. With
+    /// `direct` (the built-in optimiser goes first), the straight line to each valid candidate
+    /// is tried as soon as it is found, and the first certified one ends the search: the
+    /// farther solutions are then never checked. That is the path the optimiser would return
+    /// first anyway (its first seeds are these straight lines, in this order); the time spent
+    /// on the lines is returned separately (it is path search, not IK).
     fn candidates(
         &self,
         world: &CollisionWorld,
         start: &[f64],
         goals: &[Goal],
         margin: f64,
-    ) -> Result<(Vec<Candidate>, Vec<GoalFailure>), PlanError> {
+        direct: Option<(&Context<'_>, Instant)>,
+    ) -> Result<Candidates, PlanError> {
         let chain = world.chain();
-        let mut candidates = Vec::new();
-        let mut failures = Vec::new();
-        let collision = |q: &[f64], solutions: usize| {
-            let w = world.clearance(q);
-            GoalFailure::InCollision {
-                solutions,
-                pair: (world.name(w.a).to_string(), world.name(w.b).to_string()),
-                distance: w.distance,
-            }
-        };
+        // Every solution of every goal (goal, configuration), and the failures known before any
+        // collision check.
+        let mut raw: Vec<(usize, Vec<f64>)> = Vec::new();
+        let mut solutions = vec![0usize; goals.len()];
+        let mut known: Vec<Option<GoalFailure>> = vec![None; goals.len()];
         for (g, goal) in goals.iter().enumerate() {
             match &goal.target {
-                GoalTarget::Joints(q) => {
-                    if let Err(e) = chain.validate_joints(q) {
-                        failures.push(GoalFailure::Invalid {
+                GoalTarget::Joints(q) => match chain.validate_joints(q) {
+                    Err(e) => {
+                        known[g] = Some(GoalFailure::Invalid {
                             message: e.to_string(),
-                        });
-                    } else if world.is_valid(q, margin) {
-                        candidates.push(Candidate {
-                            goal: g,
-                            q: q.clone(),
-                            approach: Vec::new(),
-                        });
-                    } else {
-                        failures.push(collision(q, 1));
+                        })
                     }
-                }
+                    Ok(()) => {
+                        raw.push((g, q.clone()));
+                        solutions[g] = 1;
+                    }
+                },
                 GoalTarget::Pose(pose) => match self.ik.solver().solve(pose, Some(start)) {
-                    Ok(solutions) => {
-                        let before = candidates.len();
-                        let mut first_bad = None;
-                        for s in solutions.iter() {
-                            if candidates.len() - before >= self.settings.max_candidates_per_goal {
-                                break;
-                            }
-                            if world.is_valid(s, margin) {
-                                candidates.push(Candidate {
-                                    goal: g,
-                                    q: s.to_vec(),
-                                    approach: Vec::new(),
-                                });
-                            } else if first_bad.is_none() {
-                                first_bad = Some(s.to_vec());
-                            }
-                        }
-                        if candidates.len() == before {
-                            failures.push(collision(
-                                first_bad.as_deref().expect("solutions not empty"),
-                                solutions.len(),
-                            ));
-                        }
+                    Ok(found) => {
+                        solutions[g] = found.len();
+                        raw.extend(found.iter().map(|s| (g, s.to_vec())));
                     }
                     Err(IkError::Unreachable {
                         position_error,
                         rotation_error,
                         ..
-                    }) => failures.push(GoalFailure::Unreachable {
-                        position_error,
-                        rotation_error,
-                    }),
+                    }) => {
+                        known[g] = Some(GoalFailure::Unreachable {
+                            position_error,
+                            rotation_error,
+                        })
+                    }
                     Err(e) => return Err(PlanError::BadInput(format!("goal {g}: {e}"))),
                 },
             }
@@ -829,8 +835,64 @@ impl Planner {
                 .map(|(a, b)| (a - b) * (a - b))
                 .sum::<f64>()
         };
-        candidates.sort_by(|a, b| d(&a.q).total_cmp(&d(&b.q)));
-        Ok((candidates, failures))
+        raw.sort_by(|a, b| d(&a.1).total_cmp(&d(&b.1)));
+        let mut out = Candidates {
+            candidates: Vec::new(),
+            failures: Vec::new(),
+            direct: None,
+            line_time: Duration::ZERO,
+        };
+        let mut valid = vec![0usize; goals.len()];
+        let mut first_bad: Vec<Option<Vec<f64>>> = vec![None; goals.len()];
+        for (g, q) in raw {
+            if valid[g] >= self.settings.max_candidates_per_goal {
+                continue;
+            }
+            if !world.is_valid(&q, margin) {
+                first_bad[g].get_or_insert(q);
+                continue;
+            }
+            valid[g] += 1;
+            out.candidates.push(Candidate {
+                goal: g,
+                q,
+                approach: Vec::new(),
+            });
+            if let Some((ctx, deadline)) = direct {
+                if Instant::now() < deadline {
+                    let t = Instant::now();
+                    let i = out.candidates.len() - 1;
+                    let path = vec![start.to_vec(), out.candidates[i].q.clone()];
+                    let free = ctx.path_is_certified(&path);
+                    out.line_time += t.elapsed();
+                    if free {
+                        out.direct = Some(FoundPath {
+                            path,
+                            candidate: i,
+                            repaired: false,
+                            certified: true,
+                        });
+                        return Ok(out);
+                    }
+                }
+            }
+        }
+        for g in 0..goals.len() {
+            if let Some(f) = known[g].take() {
+                out.failures.push(f);
+            } else if valid[g] == 0 {
+                let q = first_bad[g]
+                    .as_deref()
+                    .expect("a goal without failure has solutions");
+                let w = world.clearance(q);
+                out.failures.push(GoalFailure::InCollision {
+                    solutions: solutions[g],
+                    pair: (world.name(w.a).to_string(), world.name(w.b).to_string()),
+                    distance: w.distance,
+                });
+            }
+        }
+        Ok(out)
     }
 
     /// Approach chains for the `approach_candidates` nearest candidates of pose goals (until
@@ -959,5 +1021,54 @@ impl Planner {
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prophet_safety::scene::Scene;
+
+    fn world(obstacles: &str) -> CollisionWorld {
+        let text = format!(
+            r#"{{"format": "prophet.scene/1", "name": "t",
+                "robot": {{"urdf": "robots/ur10/ur10.urdf", "base": "base_link", "tip": "tool0"}},
+                "start": [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0], "obstacles": [{obstacles}],
+                "goals": [{{"joints": [0.8, -1.2, 1.4, -1.7, -1.57, 0.3]}}],
+                "settings": {{"clearance": 0.01}}}}"#
+        );
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/test.json");
+        CollisionWorld::from_scene(&Scene::from_str(&text, &path).unwrap()).unwrap()
+    }
+
+    /// A memo entry is only ever used for its own world and margin, in either direction of
+    /// the segment, and never after its plan.
+    #[test]
+    fn a_memo_entry_serves_only_its_world_and_margin_and_only_during_its_plan() {
+        let open = world("");
+        let wall = world(
+            r#"{"name": "wall", "pose": {"position": [0.5, 0.5, 0.5], "orientation": [0, 0, 0, 1]}, "box": {"size": [0.1, 0.1, 1.5]}}"#,
+        );
+        let a = vec![0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0];
+        let b = vec![1.4, -1.2, 1.4, -1.7, -1.57, 0.3];
+        let truth_open = certify_segment(&open, &a, &b, 0.01);
+        assert!(truth_open.is_some());
+        assert_eq!(certify_segment(&wall, &a, &b, 0.01), None);
+        {
+            let _scope = MemoScope::enter(&open, 0.01);
+            // A planted entry shows when the memo answers.
+            MEMO.with(|m| {
+                m.borrow_mut()
+                    .as_mut()
+                    .unwrap()
+                    .entries
+                    .insert(memo_key(&a, &b), Some(123.0))
+            });
+            assert_eq!(certify_segment(&open, &a, &b, 0.01), Some(123.0));
+            assert_eq!(certify_segment(&open, &b, &a, 0.01), Some(123.0));
+            assert_eq!(certify_segment(&wall, &a, &b, 0.01), None);
+            assert_ne!(certify_segment(&open, &a, &b, 0.02), Some(123.0));
+        }
+        assert_eq!(certify_segment(&open, &a, &b, 0.01), truth_open);
     }
 }

@@ -152,11 +152,19 @@ fn extend<S: Space + ?Sized>(space: &S, tree: &mut Tree, target: &[f64], range: 
     }
 }
 
-/// Extends repeatedly towards `target` until it is reached or the way is blocked.
-fn connect<S: Space + ?Sized>(space: &S, tree: &mut Tree, target: &[f64], range: f64) -> Extend {
+/// Extends repeatedly towards `target` until it is reached, the way is blocked or `deadline`
+/// passes (then `Trapped`: the nodes added so far stay in the tree).
+fn connect<S: Space + ?Sized>(
+    space: &S,
+    tree: &mut Tree,
+    target: &[f64],
+    range: f64,
+    deadline: Instant,
+) -> Extend {
     loop {
         match extend(space, tree, target, range) {
-            Extend::Advanced(_) => continue,
+            Extend::Advanced(_) if Instant::now() < deadline => continue,
+            Extend::Advanced(_) => return Extend::Trapped,
             other => return other,
         }
     }
@@ -203,7 +211,7 @@ pub fn rrt_connect<S: Space + ?Sized>(
         };
         if let Some(i) = new {
             let q = a.nodes[i].clone();
-            if let Extend::Reached(j) = connect(space, &mut b, &q, settings.range) {
+            if let Extend::Reached(j) = connect(space, &mut b, &q, settings.range, deadline) {
                 let (s_tree, s_node, g_tree, g_node) = if a_is_start {
                     (&a, i, &b, j)
                 } else {

@@ -141,3 +141,36 @@ fn unreachable_and_colliding_goals_are_invalid_goal_with_a_reason_each() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_solved_plan_never_reports_more_time_than_its_budget() {
+    // A narrow window: budgets from far too short to enough, each plan either solved within
+    // its budget or not solved at all (a trajectory finished late is not returned).
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/ur10/window_0001.json");
+    let s = Scene::from_file(&path).unwrap();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let mut solved = 0;
+    for (i, ms) in [1u64, 2, 5, 10, 20, 50, 100, 1000].into_iter().enumerate() {
+        let settings = PlannerSettings {
+            time_limit: std::time::Duration::from_millis(ms),
+            seed: i as u64,
+            ..Default::default()
+        };
+        let planner = Planner::new(world.chain(), settings).unwrap();
+        let r = planner
+            .plan(&world, &s.start, &s.goals, s.clearance)
+            .unwrap();
+        if r.status == PlanStatus::Solved {
+            solved += 1;
+            assert!(
+                r.timings.total <= planner.settings().time_limit,
+                "{ms} ms budget: solved in {:?}",
+                r.timings.total
+            );
+        } else {
+            assert!(r.trajectory.is_none());
+        }
+    }
+    assert!(solved > 0, "the 1 s budget solves the shipped window scene");
+}
