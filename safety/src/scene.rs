@@ -15,6 +15,11 @@ use serde::Deserialize;
 
 use crate::shape::{load_mesh, MeshError, ShapeSpec};
 
+#[path = "json_scan.rs"]
+mod json_scan;
+pub(crate) use json_scan::syntax_detail;
+pub use json_scan::SyntaxProblem;
+
 /// The format tag a scene file must carry.
 pub const SCENE_FORMAT: &str = "prophet.scene/1";
 
@@ -88,12 +93,17 @@ pub struct Goal {
 pub enum SceneError {
     #[error("{file}: cannot read scene file: {message}")]
     Unreadable { file: PathBuf, message: String },
+    /// The text is not JSON. A non-finite number (`NaN`, `Infinity`, `-inf`, `1e999`, ...) is
+    /// one of these, with `problem` [`SyntaxProblem::NotFinite`], `field` its JSON path and
+    /// `line`, `column` the token's first character.
     #[error("{file}: line {line}, column {column}: invalid JSON: {message}")]
     Syntax {
         file: PathBuf,
         line: usize,
         column: usize,
+        field: Option<String>,
         message: String,
+        problem: SyntaxProblem,
     },
     #[error("{file}: field `{field}` (line {line}, column {column}): {message}")]
     Schema {
@@ -194,7 +204,8 @@ impl SceneError {
     /// The field the error is about, when it is about one.
     pub fn field(&self) -> Option<&str> {
         match self {
-            SceneError::Unreadable { .. } | SceneError::Syntax { .. } => None,
+            SceneError::Unreadable { .. } => None,
+            SceneError::Syntax { field, .. } => field.as_deref(),
             SceneError::Schema { field, .. }
             | SceneError::InvalidValue { field, .. }
             | SceneError::NotFinite { field, .. }
@@ -522,13 +533,17 @@ impl Scene {
     pub fn from_str(text: &str, path: &Path) -> Result<Scene, SceneError> {
         let file = path.to_path_buf();
         // Syntax first, so that syntax errors are reported as such with line and column.
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| SceneError::Syntax {
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+            let d = syntax_detail(text, &e);
+            SceneError::Syntax {
                 file: file.clone(),
-                line: e.line(),
-                column: e.column(),
-                message: e.to_string(),
-            })?;
+                line: d.line,
+                column: d.column,
+                field: d.field,
+                message: d.message,
+                problem: d.problem,
+            }
+        })?;
         drop(value);
         let mut de = serde_json::Deserializer::from_str(text);
         let raw: RawScene = serde_path_to_error::deserialize(&mut de).map_err(|e| {

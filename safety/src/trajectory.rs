@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use prophet_ik::Chain;
 use serde::{Deserialize, Serialize};
 
+use crate::scene::{syntax_detail, SyntaxProblem};
+
 /// The format tag a trajectory file must carry.
 pub const TRAJECTORY_FORMAT: &str = "prophet.trajectory/1";
 
@@ -41,12 +43,17 @@ pub struct Trajectory {
 pub enum TrajectoryError {
     #[error("{file}: cannot read trajectory file: {message}")]
     Unreadable { file: PathBuf, message: String },
+    /// The text is not JSON. A non-finite number (`NaN`, `Infinity`, `-inf`, `1e999`, ...) is
+    /// one of these, with `problem` [`SyntaxProblem::NotFinite`], `field` its JSON path and
+    /// `line`, `column` the token's first character.
     #[error("{file}: line {line}, column {column}: invalid JSON: {message}")]
     Syntax {
         file: PathBuf,
         line: usize,
         column: usize,
+        field: Option<String>,
         message: String,
+        problem: SyntaxProblem,
     },
     #[error("{file}: field `{field}` (line {line}, column {column}): {message}")]
     Schema {
@@ -81,7 +88,8 @@ impl TrajectoryError {
             TrajectoryError::Schema { field, .. } | TrajectoryError::InvalidValue { field, .. } => {
                 Some(field)
             }
-            _ => None,
+            TrajectoryError::Syntax { field, .. } => field.as_deref(),
+            TrajectoryError::Unreadable { .. } => None,
         }
     }
 
@@ -130,11 +138,16 @@ impl Trajectory {
     #[allow(clippy::should_implement_trait)]
     pub fn from_str(text: &str, path: &Path) -> Result<Self, TrajectoryError> {
         let file = path.to_path_buf();
-        serde_json::from_str::<serde_json::Value>(text).map_err(|e| TrajectoryError::Syntax {
-            file: file.clone(),
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
+        serde_json::from_str::<serde_json::Value>(text).map_err(|e| {
+            let d = syntax_detail(text, &e);
+            TrajectoryError::Syntax {
+                file: file.clone(),
+                line: d.line,
+                column: d.column,
+                field: d.field,
+                message: d.message,
+                problem: d.problem,
+            }
         })?;
         let mut de = serde_json::Deserializer::from_str(text);
         let t: Trajectory = serde_path_to_error::deserialize(&mut de).map_err(|e| {

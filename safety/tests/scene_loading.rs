@@ -3,8 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use prophet_safety::scene::{GoalTarget, Scene, SceneError};
+use prophet_safety::scene::{GoalTarget, Scene, SceneError, SyntaxProblem};
 use prophet_safety::shape::ShapeSpec;
+use prophet_safety::trajectory::{Trajectory, TrajectoryError};
 use serde_json::{json, Value};
 
 fn ur10_urdf() -> String {
@@ -162,18 +163,209 @@ fn json_syntax_errors_give_line_and_column() {
     }
 }
 
+/// A value no file contains, replaced in the text by the token under test.
+const MARKER: f64 = 9876.54321;
+
+/// The text of `v` with the marker replaced by `token`, and the token's 1-based line and column
+/// found in that text.
+fn with_token(v: &Value, token: &str) -> (String, usize, usize) {
+    let text = serde_json::to_string_pretty(v)
+        .unwrap()
+        .replacen(&MARKER.to_string(), token, 1);
+    let at = text.find(token).unwrap();
+    let line = text[..at].matches('\n').count() + 1;
+    let column = at - text[..at].rfind('\n').map_or(0, |n| n + 1) + 1;
+    (text, line, column)
+}
+
+/// Every spelling of a non-finite number people write, and numbers too large for an f64.
+const NON_FINITE: [&str; 10] = [
+    "NaN",
+    "nan",
+    "-NaN",
+    "Infinity",
+    "-Infinity",
+    "+Infinity",
+    "inf",
+    "-inf",
+    "1e999",
+    "-2.5E400",
+];
+
 #[test]
-fn nan_and_infinity_in_a_file_are_rejected_with_their_position() {
-    let good = serde_json::to_string_pretty(&example()).unwrap();
-    for (name, bad) in [("nan", "NaN"), ("inf", "1e999"), ("neg_inf", "-Infinity")] {
-        let text = good.replacen("0.08", bad, 1);
-        let e = load_text(name, &text).unwrap_err();
-        assert!(
-            matches!(e.kind(), "invalid_json" | "invalid_field"),
-            "{name}: {e}"
-        );
-        assert!(e.to_string().contains("line"), "{name}: {e}");
+fn a_non_finite_number_in_a_scene_names_the_file_the_field_its_line_and_column() {
+    let fields: [(&str, fn(&mut Value)); 6] = [
+        ("obstacles[2].sphere.radius", |v| {
+            v["obstacles"][2]["sphere"]["radius"] = json!(MARKER)
+        }),
+        ("obstacles[2].pose.position[1]", |v| {
+            v["obstacles"][2]["pose"]["position"][1] = json!(MARKER)
+        }),
+        ("start[3]", |v| v["start"][3] = json!(MARKER)),
+        ("goals[1].joints[0]", |v| {
+            v["goals"][1]["joints"][0] = json!(MARKER)
+        }),
+        ("robot.attachments[0].cylinder.length", |v| {
+            v["robot"]["attachments"][0]["cylinder"]["length"] = json!(MARKER)
+        }),
+        ("settings.clearance", |v| {
+            v["settings"]["clearance"] = json!(MARKER)
+        }),
+    ];
+    for (field, set) in fields {
+        let mut v = example();
+        set(&mut v);
+        for token in NON_FINITE {
+            let (text, line, column) = with_token(&v, token);
+            let name = format!("nonfinite_{}", field.replace(['[', ']', '.'], "_"));
+            let e = load_text(&name, &text).expect_err(token);
+            assert_eq!(e.kind(), "invalid_json", "{token}: {e}");
+            assert_eq!(e.field(), Some(field), "{token}: {e}");
+            match &e {
+                SceneError::Syntax {
+                    file,
+                    line: l,
+                    column: c,
+                    problem: SyntaxProblem::NotFinite { token: t },
+                    ..
+                } => {
+                    assert!(file.ends_with("scene.json"), "{e}");
+                    assert_eq!((*l, *c), (line, column), "{token} at {field}: {e}");
+                    assert_eq!(t, token, "{e}");
+                }
+                other => panic!("{token} at {field}: expected a non-finite error, got {other}"),
+            }
+            let m = e.to_string();
+            assert!(m.contains("scene.json"), "{m}");
+            assert!(m.contains(&format!("`{field}`")), "{m}");
+            assert!(m.contains(&format!("line {line}, column {column}")), "{m}");
+            assert!(m.contains(&format!("`{token}` is not finite")), "{m}");
+        }
     }
+}
+
+#[test]
+fn finite_values_and_non_finite_words_in_strings_keep_their_ordinary_outcome() {
+    // The words inside strings are names, not numbers: the scene loads.
+    let mut v = example();
+    v["name"] = json!("NaN \" Infinity -inf 1e999");
+    v["obstacles"][2]["sphere"]["radius"] = json!(1.5e300);
+    let s = load("strings_finite", &v).unwrap();
+    assert_eq!(s.name, "NaN \" Infinity -inf 1e999");
+    // A finite but wrong value keeps its error.
+    let mut v = example();
+    v["obstacles"][2]["sphere"]["radius"] = json!(-1e300);
+    expect_err(
+        "finite_negative",
+        &v,
+        "invalid_value",
+        "obstacles[2].sphere.radius",
+    );
+    let mut v = example();
+    v["obstacles"][2]["sphere"]["radius"] = json!("NaN");
+    let e = expect_err(
+        "nan_string",
+        &v,
+        "invalid_field",
+        "obstacles[2].sphere.radius",
+    );
+    assert!(matches!(e, SceneError::Schema { .. }), "{e}");
+}
+
+#[test]
+fn a_syntax_error_before_a_non_finite_number_is_reported_as_itself() {
+    let mut v = example();
+    v["obstacles"][2]["sphere"]["radius"] = json!(MARKER);
+    let (text, _, _) = with_token(&v, "NaN");
+    // A missing comma on the line of `"name"`, long before the NaN.
+    let text = text.replacen(
+        "\"ur10_table_medium_0007\",",
+        "\"ur10_table_medium_0007\"",
+        1,
+    );
+    let e = load_text("syntax_first", &text).unwrap_err();
+    match &e {
+        SceneError::Syntax {
+            line,
+            problem: SyntaxProblem::Malformed,
+            field: None,
+            ..
+        } => assert_eq!(*line, 4, "{e}"),
+        other => panic!("expected the missing comma, got {other}"),
+    }
+}
+
+fn trajectory_with(set: impl Fn(&mut Value)) -> Value {
+    let q = json!([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]);
+    let mut v = json!({
+        "format": "prophet.trajectory/1",
+        "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                        "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+        "points": [
+            {"positions": q, "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "time_from_start": 0.0},
+            {"positions": q, "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "time_from_start": 1.0}
+        ]
+    });
+    set(&mut v);
+    v
+}
+
+#[test]
+fn a_non_finite_number_in_a_trajectory_names_the_file_the_field_its_line_and_column() {
+    let fields: [(&str, fn(&mut Value)); 3] = [
+        ("points[1].positions[0]", |v| {
+            v["points"][1]["positions"][0] = json!(MARKER)
+        }),
+        ("points[0].velocities[5]", |v| {
+            v["points"][0]["velocities"][5] = json!(MARKER)
+        }),
+        ("points[1].time_from_start", |v| {
+            v["points"][1]["time_from_start"] = json!(MARKER)
+        }),
+    ];
+    let path = Path::new("dir/run.traj.json");
+    let good = serde_json::to_string_pretty(&trajectory_with(|_| {})).unwrap();
+    Trajectory::from_str(&good, path).unwrap();
+    for (field, set) in fields {
+        let v = trajectory_with(set);
+        for token in NON_FINITE {
+            let (text, line, column) = with_token(&v, token);
+            let e = Trajectory::from_str(&text, path).expect_err(token);
+            assert_eq!(e.kind(), "invalid_json", "{token}: {e}");
+            assert_eq!(e.field(), Some(field), "{token}: {e}");
+            assert_eq!(e.file(), path);
+            match &e {
+                TrajectoryError::Syntax {
+                    line: l,
+                    column: c,
+                    problem: SyntaxProblem::NotFinite { token: t },
+                    ..
+                } => {
+                    assert_eq!((*l, *c), (line, column), "{token} at {field}: {e}");
+                    assert_eq!(t, token, "{e}");
+                }
+                other => panic!("{token} at {field}: expected a non-finite error, got {other}"),
+            }
+            let m = e.to_string();
+            assert!(m.contains("run.traj.json"), "{m}");
+            assert!(m.contains(&format!("`{field}`")), "{m}");
+            assert!(m.contains(&format!("line {line}, column {column}")), "{m}");
+            assert!(m.contains(&format!("`{token}` is not finite")), "{m}");
+        }
+    }
+    // A malformed trajectory is still a plain syntax error without a field.
+    let e = Trajectory::from_str("{\"format\": }", path).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            TrajectoryError::Syntax {
+                problem: SyntaxProblem::Malformed,
+                field: None,
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]
