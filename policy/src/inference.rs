@@ -14,10 +14,16 @@
 //! [BLOCK]`, zero-padded), so the inner loop is `acc[k] += x_i * w[i][k]` over a fixed-size
 //! array: independent lanes the compiler turns into SIMD multiply-adds with the accumulators in
 //! registers, and contiguous weight loads. Sums run over the inputs in order, starting from the
-//! bias. See docs/PERFORMANCE.md for the measured time of a 64-256-256-6 actor.
+//! bias. The forward pass is compiled twice ([`multiversion`]): for the baseline target (SSE2
+//! on x86-64; any other architecture) and for x86-64 with AVX2 and FMA, where the sums are fused
+//! multiply-adds (one rounding per term instead of two, same order); the build is chosen at run
+//! time on the first call, so one binary runs on any x86-64 and uses AVX2/FMA where present.
+//! See docs/PERFORMANCE.md for the measured time of a 64-256-256-6 actor.
 
 use std::path::{Path, PathBuf};
 
+use multiversion::multiversion;
+use multiversion::target::match_target;
 use safetensors::{Dtype, SafeTensors};
 use serde::Deserialize;
 
@@ -122,9 +128,18 @@ impl Dense {
         self.outputs
     }
 
-    /// `y = W x + b` (`x.len() == inputs`, `y.len() == outputs`).
-    #[inline]
+    /// `y = W x + b` (`x.len() == inputs`, `y.len() == outputs`), portable build (the
+    /// baseline target's instructions; SSE2 on x86-64).
     pub fn forward(&self, x: &[f32], y: &mut [f32]) {
+        self.forward_kernel::<false>(x, y);
+    }
+
+    /// The kernel of [`forward`](Self::forward). `FUSED` sums with `f32::mul_add` (one
+    /// rounding per term instead of two): only instantiated where FMA instructions are
+    /// enabled, elsewhere `mul_add` would be a slow library call. Inlined into each
+    /// multiversioned caller so that it is compiled with that caller's target features.
+    #[inline(always)]
+    fn forward_kernel<const FUSED: bool>(&self, x: &[f32], y: &mut [f32]) {
         assert_eq!(x.len(), self.inputs, "layer input length");
         assert_eq!(y.len(), self.outputs, "layer output length");
         let block_len = self.inputs * BLOCK;
@@ -134,19 +149,92 @@ impl Dense {
             .zip(self.bias.chunks_exact(BLOCK))
             .enumerate()
         {
-            let mut acc = [0.0f32; BLOCK];
-            acc.copy_from_slice(b);
-            for (&xi, row) in x.iter().zip(w.chunks_exact(BLOCK)) {
-                let row: &[f32; BLOCK] = row.try_into().expect("BLOCK-sized chunk");
-                for k in 0..BLOCK {
-                    acc[k] += xi * row[k];
+            let mut acc = [[0.0f32; LANES]; BLOCK / LANES];
+            for (a, b) in acc.iter_mut().zip(b.chunks_exact(LANES)) {
+                a.copy_from_slice(b);
+            }
+            if FUSED {
+                for (&xi, row) in x.iter().zip(w.chunks_exact(BLOCK)) {
+                    mul_add_row(&mut acc, xi, row);
+                }
+            } else {
+                for (&xi, row) in x.iter().zip(w.chunks_exact(BLOCK)) {
+                    for (a, r) in acc.iter_mut().zip(row.chunks_exact(LANES)) {
+                        let r: &[f32; LANES] = r.try_into().expect("LANES-sized chunk");
+                        for l in 0..LANES {
+                            a[l] += xi * r[l];
+                        }
+                    }
                 }
             }
+            let acc = acc.as_flattened();
             let start = blk * BLOCK;
             let n = BLOCK.min(self.outputs - start);
             y[start..start + n].copy_from_slice(&acc[..n]);
         }
     }
+}
+
+/// Floats of one 256-bit register: the accumulators are kept as `BLOCK / LANES` such arrays
+/// (which LLVM keeps as whole registers; a flat `[f32; BLOCK]` was split unevenly).
+const LANES: usize = 8;
+const _: () = assert!(BLOCK.is_multiple_of(LANES));
+
+/// `acc += x * row` with fused multiply-adds (`row.len() == BLOCK`).
+#[inline(always)]
+fn mul_add_row(acc: &mut [[f32; LANES]; BLOCK / LANES], x: f32, row: &[f32]) {
+    for (a, r) in acc.iter_mut().zip(row.chunks_exact(LANES)) {
+        let r: &[f32; LANES] = r.try_into().expect("LANES-sized chunk");
+        for l in 0..LANES {
+            a[l] = x.mul_add(r[l], a[l]);
+        }
+    }
+}
+
+/// The whole forward pass (module doc), compiled once per target: with AVX2 and FMA (fused
+/// multiply-adds) on x86-64 CPUs that have them, chosen at run time on the first call, and
+/// for the baseline target otherwise (any x86-64, any other architecture).
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn forward_dispatched(
+    layers: &[Dense],
+    observation: &[f32],
+    action: &mut [f32],
+    scratch: &mut Scratch,
+) {
+    match_target! {
+        "x86_64+avx2+fma" => forward_layers::<true>(layers, observation, action, scratch),
+        _ => forward_layers::<false>(layers, observation, action, scratch),
+    }
+}
+
+/// The layers in turn, ReLU between them and tanh after the last.
+#[inline(always)]
+fn forward_layers<const FUSED: bool>(
+    layers: &[Dense],
+    observation: &[f32],
+    action: &mut [f32],
+    scratch: &mut Scratch,
+) {
+    let n = layers.len();
+    let Scratch { a, b } = scratch;
+    a.clear();
+    a.extend_from_slice(observation);
+    for (i, layer) in layers.iter().enumerate() {
+        b.clear();
+        b.resize(layer.outputs, 0.0);
+        layer.forward_kernel::<FUSED>(a, b);
+        if i + 1 < n {
+            for v in b.iter_mut() {
+                *v = v.max(0.0);
+            }
+        } else {
+            for v in b.iter_mut() {
+                *v = v.tanh();
+            }
+        }
+        std::mem::swap(a, b);
+    }
+    action.copy_from_slice(a);
 }
 
 /// Buffers of one forward pass (two of the widest layer's width).
@@ -215,27 +303,25 @@ impl Actor {
     }
 
     /// The action for `observation` into `action` (each in [-1, 1]), with caller-kept buffers.
+    /// Uses the fastest build of the forward pass this CPU runs (chosen on the first call):
+    /// AVX2 with fused multiply-adds where available, so results may differ from
+    /// [`act_portable_with`](Self::act_portable_with) in the last bits.
     pub fn act_with(&self, observation: &[f32], action: &mut [f32], scratch: &mut Scratch) {
-        let n = self.layers.len();
-        let Scratch { a, b } = scratch;
-        a.clear();
-        a.extend_from_slice(observation);
-        for (i, layer) in self.layers.iter().enumerate() {
-            b.clear();
-            b.resize(layer.outputs, 0.0);
-            layer.forward(a, b);
-            if i + 1 < n {
-                for v in b.iter_mut() {
-                    *v = v.max(0.0);
-                }
-            } else {
-                for v in b.iter_mut() {
-                    *v = v.tanh();
-                }
-            }
-            std::mem::swap(a, b);
-        }
-        action.copy_from_slice(a);
+        assert_eq!(action.len(), self.action_dim(), "action length");
+        forward_dispatched(&self.layers, observation, action, scratch);
+    }
+
+    /// [`act_with`](Self::act_with) in the portable build only (separate multiply and add,
+    /// baseline target instructions), whatever the CPU: the reference the dispatched build is
+    /// checked against.
+    pub fn act_portable_with(
+        &self,
+        observation: &[f32],
+        action: &mut [f32],
+        scratch: &mut Scratch,
+    ) {
+        assert_eq!(action.len(), self.action_dim(), "action length");
+        forward_layers::<false>(&self.layers, observation, action, scratch);
     }
 
     /// The action for `observation` (allocates; see [`act_with`](Self::act_with)).

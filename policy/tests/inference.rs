@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
-use prophet_policy::inference::{Actor, Dense, InferenceError};
+use prophet_policy::inference::{Actor, Dense, InferenceError, Scratch};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use safetensors::tensor::TensorView;
@@ -97,7 +97,7 @@ fn a_hand_computed_network_gives_its_hand_computed_action() {
 
 #[test]
 fn random_networks_match_nalgebra_products() {
-    // Widths that are and are not multiples of the 16-output block.
+    // Widths that are and are not multiples of the 32-output block.
     for (k, widths) in [
         vec![64, 256, 256, 6],
         vec![7, 5, 3],
@@ -118,15 +118,64 @@ fn random_networks_match_nalgebra_products() {
                 .map(|_| rng.random_range(-2.0..2.0))
                 .collect();
             let a = actor.act(&x);
+            let mut portable = vec![0.0f32; actor.action_dim()];
+            actor.act_portable_with(&x, &mut portable, &mut Scratch::default());
             let r = reference(&widths, &layers, &x);
-            for (ai, ri) in a.iter().zip(&r) {
+            for ((ai, pi), ri) in a.iter().zip(&portable).zip(&r) {
                 assert!(
                     (*ai as f64 - ri).abs() < 1e-5,
                     "widths {widths:?}: {ai} vs {ri}"
                 );
+                assert!(
+                    (*pi as f64 - ri).abs() < 1e-5,
+                    "widths {widths:?}, portable: {pi} vs {ri}"
+                );
                 assert!((-1.0..=1.0).contains(ai));
             }
         }
+    }
+}
+
+#[test]
+fn the_dispatched_forward_pass_agrees_with_the_portable_one() {
+    // On a CPU with AVX2 and FMA, `act_with` runs the fused multiply-add build and
+    // `act_portable_with` the baseline one: the same sums in the same order, rounded once
+    // instead of twice per term. Elsewhere both are the baseline build and agree exactly.
+    // Weights scaled up (uniform in +-3/sqrt(in)) so that the hidden activations are large and
+    // the outputs not all saturated by tanh.
+    for (k, widths) in [vec![64, 256, 256, 6], vec![10, 33, 17, 1]]
+        .into_iter()
+        .enumerate()
+    {
+        let mut layers = random_layers(&widths, 300 + k as u64);
+        for (w, _) in &mut layers {
+            w.iter_mut().for_each(|v| *v *= 3.0);
+        }
+        let bytes = safetensors_bytes(&tensors("actor.", &widths, &layers));
+        let actor = Actor::from_safetensors(&bytes, "actor.", Path::new("mem")).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(400 + k as u64);
+        let (mut scratch, mut portable_scratch) = (Scratch::default(), Scratch::default());
+        let mut dispatched = vec![0.0f32; actor.action_dim()];
+        let mut portable = vec![0.0f32; actor.action_dim()];
+        let mut unsaturated = 0;
+        for _ in 0..500 {
+            let x: Vec<f32> = (0..widths[0])
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect();
+            actor.act_with(&x, &mut dispatched, &mut scratch);
+            actor.act_portable_with(&x, &mut portable, &mut portable_scratch);
+            for (d, p) in dispatched.iter().zip(&portable) {
+                assert!((d - p).abs() < 1e-5, "widths {widths:?}: {d} vs {p}");
+                if p.abs() < 0.9 {
+                    unsaturated += 1;
+                }
+            }
+        }
+        // The comparison is informative only where tanh does not flatten the differences.
+        assert!(
+            unsaturated > 50,
+            "widths {widths:?}: {unsaturated} unsaturated outputs"
+        );
     }
 }
 
