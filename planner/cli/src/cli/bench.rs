@@ -7,11 +7,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-use prophet_planner::{PlanStatus, Planner, PlannerSettings};
+use prophet_planner::{PlanStatus, PlannerSettings};
 use serde_json::json;
 
 use super::common::CliError;
 use super::plan::load_scene;
+use super::policy::{planner, PolicyArgs};
 
 /// Benchmarks the planner on scene files.
 #[derive(Debug, clap::Args)]
@@ -28,6 +29,8 @@ pub struct BenchArgs {
     /// Also write the per-family numbers and every plan's outcome as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
 }
 
 fn scene_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
@@ -94,6 +97,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
     let files = scene_files(&args.scenes)?;
     let mut families: BTreeMap<String, Family> = BTreeMap::new();
     let mut records = Vec::new();
+    let policy = args.policy.load()?;
     for file in &files {
         let (scene, world) = load_scene(file)?;
         let fam = families.entry(family(file)).or_default();
@@ -103,8 +107,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
                 seed: r as u64,
                 ..Default::default()
             };
-            let planner = Planner::new(world.chain(), settings)
-                .map_err(|e| CliError::bad_input("invalid_settings", e.to_string()))?;
+            let planner = planner(world.chain(), settings, policy.as_ref())?;
             let result = planner
                 .plan(&world, &scene.start, &scene.goals, scene.clearance)
                 .map_err(|e| CliError::bad_input("bad_input", e.to_string()))?;

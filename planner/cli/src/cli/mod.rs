@@ -9,6 +9,7 @@ pub mod common;
 pub mod fk;
 pub mod ik;
 pub mod plan;
+pub mod policy;
 pub mod scenes;
 pub mod serve;
 pub mod train;

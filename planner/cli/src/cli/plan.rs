@@ -5,12 +5,13 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use prophet_planner::pipeline::GoalFailure;
-use prophet_planner::{PlanStatus, Planner, PlannerSettings};
+use prophet_planner::{PlanStatus, PlannerSettings};
 use prophet_safety::scene::Scene;
 use prophet_safety::CollisionWorld;
 use serde_json::{json, Value};
 
 use super::common::CliError;
+use super::policy::{planner, PolicyArgs};
 
 /// Plans a scene: certified, timed trajectory to any of its goals.
 #[derive(Debug, clap::Args)]
@@ -29,6 +30,8 @@ pub struct PlanArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
 }
 
 pub fn load_scene(path: &std::path::Path) -> Result<(Scene, CollisionWorld), CliError> {
@@ -87,8 +90,8 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         seed: args.seed,
         ..Default::default()
     };
-    let planner = Planner::new(world.chain(), settings)
-        .map_err(|e| CliError::bad_input("invalid_settings", e.to_string()))?;
+    let policy = args.policy.load()?;
+    let planner = planner(world.chain(), settings, policy.as_ref())?;
     let result = planner
         .plan(&world, &scene.start, &goals, scene.clearance)
         .map_err(|e| CliError::bad_input("bad_input", e.to_string()))?;
@@ -150,8 +153,15 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         })?,
         None => println!("{text}"),
     }
+    let by = if source.starts_with("policy") {
+        "the learned policy"
+    } else if policy.is_some() {
+        "a fallback (the policy did not reach a goal)"
+    } else {
+        "the planner without a policy"
+    };
     eprintln!(
-        "prophet plan: reached goal {goal_index} via {source}; min clearance {min_clearance:.4} m; duration {:.3} s; planning {:.0} us (ik {:.0}, path {:.0}, certify {:.0}, timing {:.0})",
+        "prophet plan: reached goal {goal_index} via {source} ({by}); min clearance {min_clearance:.4} m; duration {:.3} s; planning {:.0} us (ik {:.0}, path {:.0}, certify {:.0}, timing {:.0})",
         traj.duration(),
         us(t.total),
         us(t.ik),

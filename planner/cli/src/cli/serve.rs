@@ -4,11 +4,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use prophet_ipc::server::{serve, DefaultPlanners, ServerSettings};
+use prophet_ik::Chain;
+use prophet_ipc::server::{serve, PlannerFactory, ServerSettings};
 use prophet_ipc::{SceneRegistry, DEFAULT_SERVICE};
+use prophet_planner::policy_source::PolicySource;
+use prophet_planner::{PlanError, Planner, PlannerSettings};
 use serde_json::json;
 
 use super::common::{print_json, CliError};
+use super::policy::PolicyArgs;
 
 /// Serves planning requests over iceoryx2 until SIGINT or SIGTERM.
 #[derive(Debug, clap::Args)]
@@ -22,6 +26,22 @@ pub struct ServeArgs {
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub workers: usize,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
+}
+
+/// Every worker's planner tries the learned policy first (when one is loaded).
+#[derive(Debug)]
+struct PolicyPlanners(Option<PolicySource>);
+
+impl PlannerFactory for PolicyPlanners {
+    fn planner(&self, chain: &Chain, settings: PlannerSettings) -> Result<Planner, PlanError> {
+        let planner = Planner::new(chain, settings)?;
+        Ok(match &self.0 {
+            Some(p) => planner.with_first_source(Box::new(p.clone())),
+            None => planner,
+        })
+    }
 }
 
 pub fn run(args: &ServeArgs) -> Result<ExitCode, CliError> {
@@ -38,9 +58,21 @@ pub fn run(args: &ServeArgs) -> Result<ExitCode, CliError> {
         settings.worker_count(),
         registry.names()
     );
-    // The learned policy plugs in here as another PlannerFactory once it ships.
-    let stats = serve(&settings, Arc::new(registry), Arc::new(DefaultPlanners))
-        .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
+    let policy = args.policy.load()?;
+    eprintln!(
+        "prophet serve: policy {}",
+        if policy.is_some() {
+            args.policy.policy.as_str()
+        } else {
+            "none"
+        }
+    );
+    let stats = serve(
+        &settings,
+        Arc::new(registry),
+        Arc::new(PolicyPlanners(policy)),
+    )
+    .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
     eprintln!(
         "prophet serve: stopped after {} request(s) ({} solved, {} without plan, {} rejected, {} updates)",
         stats.requests, stats.solved, stats.no_plan, stats.rejected, stats.updates

@@ -1,0 +1,54 @@
+//! The learned policy as the planner's first path source: `--policy DIR` (a checkpoint folder
+//! with `policy.safetensors` and `policy.json`), by default the shipped UR10 policy
+//! `scenes/policies/ur10` when that folder exists under the current directory; `--policy none`
+//! plans with the optimiser and the sampler only. Whatever the policy proposes is certified (and
+//! repaired or replaced) by the planner like any other source's path.
+
+use std::path::Path;
+
+use prophet_ik::Chain;
+use prophet_planner::policy_source::PolicySource;
+use prophet_planner::{Planner, PlannerSettings};
+
+use super::common::CliError;
+
+/// Where `prophet plan`, `bench` and `serve` look for the policy unless told otherwise.
+pub const DEFAULT_POLICY: &str = "scenes/policies/ur10";
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct PolicyArgs {
+    /// Policy checkpoint folder tried first as a path source, or `none`. The default is used
+    /// when it exists (a missing default means: no policy); a folder named explicitly must load.
+    #[arg(long, default_value = DEFAULT_POLICY)]
+    pub policy: String,
+}
+
+impl PolicyArgs {
+    /// The policy source, or `None` for `--policy none` and for a default that is not there.
+    pub fn load(&self) -> Result<Option<PolicySource>, CliError> {
+        if self.policy == "none" {
+            return Ok(None);
+        }
+        let path = Path::new(&self.policy);
+        if self.policy == DEFAULT_POLICY && !path.exists() {
+            return Ok(None);
+        }
+        PolicySource::load(path)
+            .map(Some)
+            .map_err(|e| CliError::bad_input(e.kind(), format!("policy {}: {e}", path.display())))
+    }
+}
+
+/// A planner with `policy` (when given) as its first source.
+pub fn planner(
+    chain: &Chain,
+    settings: PlannerSettings,
+    policy: Option<&PolicySource>,
+) -> Result<Planner, CliError> {
+    let planner = Planner::new(chain, settings)
+        .map_err(|e| CliError::bad_input("invalid_settings", e.to_string()))?;
+    Ok(match policy {
+        Some(p) => planner.with_first_source(Box::new(p.clone())),
+        None => planner,
+    })
+}
