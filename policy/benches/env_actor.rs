@@ -4,6 +4,8 @@
 //! Besides criterion's wall-clock time, each size prints `cpu time per call`: the time the
 //! benchmark thread ran on a CPU (Linux `/proc/thread-self/schedstat`, tick-updated, so read
 //! over about two seconds of calls), which other processes taking the cores do not inflate.
+//! `act_with` runs the build chosen for this CPU (AVX2 + FMA where present); the `/portable`
+//! line is `act_portable_with`, the baseline-target build, for comparison.
 
 use std::time::Instant;
 
@@ -78,6 +80,11 @@ fn forward(c: &mut Criterion) {
             std::hint::black_box(&action);
         });
         println!("{name}: cpu time per call {cpu:.3} us, wall {wall:.3} us ({n} calls)");
+        let (wall, cpu, n) = cpu_per_call(|| {
+            actor.act_portable_with(std::hint::black_box(&obs), &mut action, &mut scratch);
+            std::hint::black_box(&action);
+        });
+        println!("{name}/portable: cpu time per call {cpu:.3} us, wall {wall:.3} us ({n} calls)");
     }
 }
 
