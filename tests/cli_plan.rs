@@ -7,7 +7,9 @@ use std::process::Command;
 use serde_json::Value;
 
 fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
 }
 
 fn prophet(args: &[&str]) -> (i32, String) {
