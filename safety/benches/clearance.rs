@@ -1,5 +1,7 @@
-//! UR10 clearance against 30 and 300 primitive obstacles, and a certified segment of 0.2 rad
-//! largest joint motion in a 30-obstacle scene. Seeds are fixed; configurations are drawn
+//! UR10 clearance against 30 and 300 primitive obstacles, a certified segment of 0.2 rad
+//! largest joint motion in a 30-obstacle scene, and the per-body obstacle features of the
+//! policy's observation in the environment benchmark's scene (generated `table_high`, seed 11,
+//! index 0, cut to the table and 9 clutter obstacles). Seeds are fixed; configurations are drawn
 //! collision-free at margin 0 so that the queries do the full work.
 
 #[path = "../tests/common/mod.rs"]
@@ -7,7 +9,8 @@ mod common;
 
 use common::*;
 use criterion::{criterion_group, criterion_main, Criterion};
-use prophet_safety::CollisionWorld;
+use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
+use prophet_safety::{CollisionWorld, Scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -22,6 +25,28 @@ fn valid_configs(world: &CollisionWorld, seed: u64, n: usize) -> Vec<Vec<f64>> {
         }
     }
     out
+}
+
+/// The environment benchmark's scene: `table_high` seed 11 index 0, the table and 9 clutter
+/// obstacles (as `prophet_policy::env` cuts it with `max_clutter: Some(9)`).
+fn env_bench_world() -> CollisionWorld {
+    let urdf = default_urdf();
+    let dir = urdf.parent().expect("urdf folder").to_path_buf();
+    let mut g = generate(
+        Family::TableHigh,
+        11,
+        0,
+        &dir,
+        &GeneratorSettings::default(),
+    )
+    .expect("generated scene");
+    g.scene
+        .obstacles
+        .truncate(g.meta.fixtures + g.meta.clutter.min(9));
+    let path = dir.join(format!("{}.json", g.scene.name));
+    let scene = Scene::from_str(&g.scene_json(), &path).expect("scene");
+    assert_eq!(scene.obstacles.len(), 10);
+    CollisionWorld::from_scene(&scene).expect("world")
 }
 
 fn bench(c: &mut Criterion) {
@@ -66,5 +91,19 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+fn bench_features(c: &mut Criterion) {
+    let world = env_bench_world();
+    let qs = valid_configs(&world, 7, 256);
+    let mut out = Vec::new();
+    let mut i = 0;
+    c.bench_function("ur10_link_features_table_high_10_obstacles", |b| {
+        b.iter(|| {
+            i = (i + 1) % qs.len();
+            world.link_features(black_box(&qs[i]), &mut out);
+            black_box(&out);
+        })
+    });
+}
+
+criterion_group!(benches, bench, bench_features);
 criterion_main!(benches);
