@@ -47,8 +47,13 @@ pub fn planner(
 ) -> Result<Planner, CliError> {
     let planner = Planner::new(chain, settings)
         .map_err(|e| CliError::bad_input("invalid_settings", e.to_string()))?;
-    Ok(match policy {
+    Ok(with_policy(planner, policy))
+}
+
+/// `planner` with `policy` (when given) tried before its own sources.
+pub fn with_policy(planner: Planner, policy: Option<&PolicySource>) -> Planner {
+    match policy {
         Some(p) => planner.with_first_source(Box::new(p.clone())),
         None => planner,
-    })
+    }
 }

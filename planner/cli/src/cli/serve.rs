@@ -12,7 +12,7 @@ use prophet_planner::{PlanError, Planner, PlannerSettings};
 use serde_json::json;
 
 use super::common::{print_json, CliError};
-use super::policy::PolicyArgs;
+use super::policy::{with_policy, PolicyArgs};
 
 /// Serves planning requests over iceoryx2 until SIGINT or SIGTERM.
 #[derive(Debug, clap::Args)]
@@ -36,11 +36,7 @@ struct PolicyPlanners(Option<PolicySource>);
 
 impl PlannerFactory for PolicyPlanners {
     fn planner(&self, chain: &Chain, settings: PlannerSettings) -> Result<Planner, PlanError> {
-        let planner = Planner::new(chain, settings)?;
-        Ok(match &self.0 {
-            Some(p) => planner.with_first_source(Box::new(p.clone())),
-            None => planner,
-        })
+        Ok(with_policy(Planner::new(chain, settings)?, self.0.as_ref()))
     }
 }
 
