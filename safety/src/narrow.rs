@@ -36,13 +36,15 @@
 use std::cell::Cell;
 use std::sync::Arc;
 
+use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::partitioning::TraversalAction;
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
-use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap};
+use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap, TriMesh, Triangle};
 use parry3d_f64::transformation::try_convex_hull;
 
-use crate::clearance::Hit;
+use crate::clearance::{aabb_gap, prunable, Hit};
 
 /// GJK restarts while its upper bound exceeds the certified lower bound by more than this (m).
 pub const GAP_TOLERANCE: f64 = 1e-10;
@@ -251,6 +253,7 @@ enum Support<'a> {
     Point,
     Segment(&'a Segment),
     Hull(&'a Hull, Cell<u32>),
+    Triangle(Triangle),
     Other(&'a dyn SupportMap),
 }
 
@@ -269,6 +272,7 @@ impl SupportMap for Support<'_> {
                 last.set(v);
                 h.points[v as usize]
             }
+            Support::Triangle(t) => t.local_support_point(dir),
             Support::Other(s) => s.local_support_point(dir),
         }
     }
@@ -354,10 +358,34 @@ pub(crate) fn contact(
     cutoff: f64,
     guess: Vector,
 ) -> Option<Hit> {
-    let grow = a.radius + b.radius;
+    contact_of(
+        pos1,
+        a.support(),
+        a.radius,
+        pos2,
+        b.support(),
+        b.radius,
+        cutoff,
+        guess,
+    )
+}
+
+/// [`contact`] of two support maps grown by `r1` and `r2`.
+#[allow(clippy::too_many_arguments)]
+fn contact_of(
+    pos1: &Pose,
+    s1: Support<'_>,
+    r1: f64,
+    pos2: &Pose,
+    s2: Support<'_>,
+    r2: f64,
+    cutoff: f64,
+    guess: Vector,
+) -> Option<Hit> {
+    let grow = r1 + r2;
     // Everything below is in frame 1 scaled by SCALE.
     let prediction = (cutoff + grow) * SCALE;
-    let (g1, g2) = (Scaled(a.support()), Scaled(b.support()));
+    let (g1, g2) = (Scaled(s1), Scaled(s2));
     let mut pos12 = pos1.inv_mul(pos2);
     pos12.translation *= SCALE;
     let mut simplex = VoronoiSimplex::new();
@@ -430,13 +458,86 @@ pub(crate) fn contact(
         }
         _ => fallback(&pos12, &g1, &g2),
     };
-    let pa = pos1.transform_point(p1 / SCALE + n * a.radius);
-    let pb = pos1.transform_point(p2 / SCALE - n * b.radius);
+    let pa = pos1.transform_point(p1 / SCALE + n * r1);
+    let pb = pos1.transform_point(p2 / SCALE - n * r2);
     Some(Hit {
         dist: lb / SCALE - grow,
         pa,
         pb,
         n: pos1.rotation * n,
+    })
+}
+
+thread_local! {
+    /// Candidate triangles of [`contact_mesh`]: (AABB gap, triangle index).
+    static TRIANGLES: std::cell::RefCell<Vec<(f64, u32)>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Signed distance of convex `a` at `pos1` (`a_aabb` its AABB in its own frame) to the SURFACE
+/// of the triangle mesh `mesh` at `pos2`, the witness points and the normal from `a` towards
+/// the mesh (world frame); `None` when proven farther than `cutoff`.
+///
+/// The distance to a surface is the minimum over its triangles, and each triangle (a convex
+/// set) goes through the same certified narrow phase as every other pair ([`contact`]: the
+/// support-gap lower bound), so the result is a certified lower bound of the distance to the
+/// surface. The mesh's BVH prunes triangles: their AABB gap to the body's AABB (in the mesh
+/// frame) bounds their distance from below, candidates are visited in increasing gap and the
+/// visit stops at the first whose gap reaches the best distance so far. When the body cuts
+/// through the surface the result is negative (the deepest per-triangle penetration): the
+/// sign is exact, the depth is that of the triangles it crosses, not of the enclosed volume.
+/// A body entirely inside a closed mesh touches no triangle; `clearance.rs` detects it with a
+/// containment test.
+pub(crate) fn contact_mesh(
+    pos1: &Pose,
+    a: &Convex,
+    a_aabb: &Aabb,
+    pos2: &Pose,
+    mesh: &TriMesh,
+    cutoff: f64,
+) -> Option<Hit> {
+    let rel = pos2.inv_mul(pos1);
+    let body = a_aabb.transform_by(&rel);
+    let centre = body.center();
+    TRIANGLES.with(|cands| {
+        let mut cands = cands.borrow_mut();
+        cands.clear();
+        mesh.bvh().traverse(|node| {
+            let gap = aabb_gap(&node.aabb(), &body);
+            if prunable(gap, cutoff) {
+                return TraversalAction::Prune;
+            }
+            if let Some(i) = node.leaf_data() {
+                cands.push((gap, i));
+            }
+            TraversalAction::Continue
+        });
+        cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+        let mut best = cutoff;
+        let mut found = None;
+        for &(gap, i) in cands.iter() {
+            if prunable(gap, best) {
+                break;
+            }
+            let tri = mesh.triangle(i);
+            let guess = pos2.rotation * ((tri.a + tri.b + tri.c) / 3.0 - centre);
+            let hit = contact_of(
+                pos1,
+                a.support(),
+                a.radius,
+                pos2,
+                Support::Triangle(tri),
+                0.0,
+                best,
+                guess,
+            );
+            if let Some(h) = hit {
+                if h.dist < best {
+                    best = h.dist;
+                    found = Some(h);
+                }
+            }
+        }
+        found
     })
 }
 
@@ -603,5 +704,86 @@ mod tests {
         )
         .unwrap();
         assert!((h.dist + 0.1).abs() < 1e-9, "{}", h.dist);
+    }
+
+    #[test]
+    fn a_ball_against_a_non_convex_mesh_gets_its_surface_distance_minus_the_radius() {
+        use parry3d_f64::query::PointQuery;
+        use parry3d_f64::shape::TriMeshFlags;
+        // A closed U channel (non-convex): its outer box minus a slot open towards +z.
+        let (w, h, d, t) = (0.4f64, 0.3f64, 0.2f64, 0.05f64);
+        let outline = [
+            (-w / 2.0, 0.0),
+            (w / 2.0, 0.0),
+            (w / 2.0, h),
+            (w / 2.0 - t, h),
+            (w / 2.0 - t, t),
+            (-w / 2.0 + t, t),
+            (-w / 2.0 + t, h),
+            (-w / 2.0, h),
+        ];
+        let mut verts = Vec::new();
+        for &y in &[-d / 2.0, d / 2.0] {
+            for &(x, z) in &outline {
+                verts.push(Vector::new(x, y, z));
+            }
+        }
+        let n = outline.len() as u32;
+        let mut idx = Vec::new();
+        for i in 0..n {
+            let j = (i + 1) % n;
+            idx.push([i, j, n + j]);
+            idx.push([i, n + j, n + i]);
+        }
+        // End caps: the U outline as three rectangles on each side.
+        for (base, flip) in [(0u32, false), (n, true)] {
+            for q in [[0u32, 1, 4, 5], [1, 2, 3, 4], [5, 6, 7, 0]] {
+                let [a, b, c, e] = q.map(|k| base + k);
+                if flip {
+                    idx.push([a, c, b]);
+                    idx.push([a, e, c]);
+                } else {
+                    idx.push([a, b, c]);
+                    idx.push([a, c, e]);
+                }
+            }
+        }
+        let mesh = TriMesh::with_flags(verts, idx, TriMeshFlags::empty()).unwrap();
+        let r = 0.02;
+        let ball = Convex::of(&SharedShape::ball(r)).unwrap();
+        let ball_aabb = SharedShape::ball(r).compute_local_aabb();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mesh_pose = Pose::translation(0.3, -0.2, 0.1);
+        let (mut separated, mut inside_slot) = (0, 0);
+        for _ in 0..3000 {
+            let local = Vector::new(
+                rng.random_range(-0.35..0.35),
+                rng.random_range(-0.25..0.25),
+                rng.random_range(-0.1..0.45),
+            );
+            let proj = mesh.project_point(&Pose::IDENTITY, local, false);
+            let surface = (proj.point - local).length();
+            if surface <= r + 1e-6 {
+                continue;
+            }
+            let at = Pose::translation(local.x + 0.3, local.y - 0.2, local.z + 0.1);
+            let hit = contact_mesh(&at, &ball, &ball_aabb, &mesh_pose, &mesh, 10.0).unwrap();
+            let want = surface - r;
+            assert!(hit.dist <= want + 1e-12, "{} > {want}", hit.dist);
+            assert!(hit.dist >= want - 1e-9, "{} < {want}", hit.dist);
+            assert!((hit.pb - hit.pa).dot(hit.n) >= 0.0);
+            separated += 1;
+            // In the slot, between the walls: the convex hull would say "inside".
+            if local.z > t && local.z < h && local.x.abs() < w / 2.0 - t && local.y.abs() < d / 2.0
+            {
+                inside_slot += 1;
+            }
+            // Beyond the cutoff: nothing.
+            assert!(contact_mesh(&at, &ball, &ball_aabb, &mesh_pose, &mesh, 0.5 * want).is_none());
+        }
+        assert!(
+            separated > 1000 && inside_slot > 50,
+            "{separated} {inside_slot}"
+        );
     }
 }

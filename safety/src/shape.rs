@@ -14,11 +14,12 @@
 //! - Obstacle meshes ([`MeshPolicy::Exact`]) stay exact: a closed mesh whose volume equals its
 //!   hull's volume is convex and becomes a parry `ConvexPolyhedron` (exact signed distance with
 //!   penetration depth by EPA). Any other mesh becomes a parry `TriMesh` with pseudo-normals
-//!   (`ORIENTED`): separated distance is the exact distance to its surface; penetration through
-//!   the surface is parry's per-triangle contact depth; a robot body entirely inside a closed
-//!   non-convex mesh (touching no triangle) is detected by a point-containment test of an interior
-//!   point of the body and reported as penetrating by its distance to the surface (see
-//!   `clearance.rs`).
+//!   (`ORIENTED`): its distance is the minimum over its triangles of the certified narrow
+//!   phase (`narrow.rs`, a lower bound of the distance to the surface); a body cutting through
+//!   the surface gets a negative distance; a robot body entirely inside a CLOSED non-convex mesh
+//!   (touching no triangle) is detected by a point-containment test of an interior point of the
+//!   body and reported as penetrating by its distance to the surface (see `clearance.rs`). An
+//!   open non-convex mesh is a surface without an inside ([`ParryShape::solid`] false).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -280,6 +281,9 @@ pub struct ParryShape {
     pub local: Isometry3<f64>,
     /// Whether the parry shape is convex (false only for non-convex obstacle meshes).
     pub convex: bool,
+    /// Whether the shape encloses a volume (false only for a non-convex mesh that is not
+    /// closed: an open surface has no inside, so only its triangles count).
+    pub solid: bool,
     /// A point inside the shape, in the parry shape's frame (for containment tests).
     pub interior_point: Point3<f64>,
 }
@@ -291,6 +295,7 @@ pub fn to_parry(spec: &ShapeSpec, policy: MeshPolicy) -> Result<ParryShape, Mesh
         shape,
         local: Isometry3::identity(),
         convex: true,
+        solid: true,
         interior_point: Point3::origin(),
     };
     Ok(match spec {
@@ -304,6 +309,7 @@ pub fn to_parry(spec: &ShapeSpec, policy: MeshPolicy) -> Result<ParryShape, Mesh
             shape: SharedShape::cylinder(0.5 * length, *radius),
             local: Isometry3::from_parts(Translation3::identity(), y_to_z()),
             convex: true,
+            solid: true,
             interior_point: Point3::origin(),
         },
         ShapeSpec::Capsule { radius, length } => simple(SharedShape::new(Capsule::new(
@@ -340,13 +346,15 @@ fn mesh_to_parry(
         shape: hull.clone(),
         local: Isometry3::identity(),
         convex: true,
+        solid: true,
         interior_point: to_point(centroid),
     };
     if policy == MeshPolicy::ConvexHull {
         return Ok(convex_shape);
     }
     let hull_volume = hull.mass_properties(1.0).mass();
-    if is_closed(mesh) {
+    let closed = is_closed(mesh);
+    if closed {
         let volume = signed_volume(mesh).abs();
         if (volume - hull_volume).abs() <= 1e-6 * hull_volume.max(1e-12) {
             return Ok(convex_shape);
@@ -362,6 +370,7 @@ fn mesh_to_parry(
         shape: trimesh,
         local: Isometry3::identity(),
         convex: false,
+        solid: closed,
         interior_point: to_point(centroid),
     })
 }

@@ -73,6 +73,8 @@ pub struct ObstacleEntry {
     pub aabb: Aabb,
     /// False for a non-convex mesh (a `TriMesh`; see `shape.rs`).
     pub convex: bool,
+    /// False for an open non-convex mesh: a surface without an inside (see `shape.rs`).
+    pub solid: bool,
     /// The convex form for the narrow phase (`narrow.rs`); `None` for a non-convex mesh.
     pub(crate) core: Option<Convex>,
     /// World bounding sphere (centre, radius) for the lower bounds of `bounds.rs`.
@@ -323,6 +325,7 @@ impl CollisionWorld {
             world,
             aabb,
             convex: ps.convex,
+            solid: ps.solid,
             core,
             sphere,
         });
