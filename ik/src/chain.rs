@@ -4,8 +4,12 @@ use nalgebra::{
     Isometry3, Matrix6xX, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3,
 };
 
+use multiversion::multiversion;
+use multiversion::target::match_target;
+
 use crate::error::{JointsError, ModelError};
 use crate::robot::{Geometry, JointKind, JointLimits, RobotModel};
+use crate::trig::{half_sin_cos, LANES};
 
 /// How an actuated joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -403,13 +407,27 @@ impl Chain {
             self.dof() + 1,
             "frame buffer has the wrong length"
         );
+        joint_frames_dispatched(self, q, out);
+    }
+
+    /// [`Self::joint_frames_into`] after the checks; `FUSED`: see [`crate::trig`].
+    #[inline(always)]
+    fn joint_frames_with<const FUSED: bool>(&self, q: &[f64], out: &mut [Isometry3<f64>]) {
         out[0] = self.base_pose;
         let Some(first) = &self.first_in_world else {
             return;
         };
-        out[1] = first.local_pose(q[0]);
-        for (i, (j, &qi)) in self.joints.iter().zip(q).enumerate().skip(1) {
-            out[i + 1] = j.pose_after(&out[i], qi);
+        let (mut s, mut c) = ([0.0; LANES], [0.0; LANES]);
+        for (chunk, qs) in q.chunks(LANES).enumerate() {
+            half_sin_cos::<FUSED>(qs, &mut s, &mut c);
+            for (k, &qi) in qs.iter().enumerate() {
+                let i = chunk * LANES + k;
+                out[i + 1] = if i == 0 {
+                    first.local_pose_with(qi, s[k], c[k])
+                } else {
+                    self.joints[i].pose_after(&out[i], qi, s[k], c[k])
+                };
+            }
         }
     }
 
@@ -420,12 +438,27 @@ impl Chain {
             self.dof(),
             "joint configuration has the wrong length"
         );
-        let mut t = match &self.first_in_world {
-            Some(first) => first.local_pose(q[0]),
-            None => self.base_pose,
+        tcp_pose_dispatched(self, q)
+    }
+
+    /// [`Self::tcp_pose`] after the check; `FUSED`: see [`crate::trig`].
+    #[inline(always)]
+    fn tcp_pose_with<const FUSED: bool>(&self, q: &[f64]) -> Isometry3<f64> {
+        let Some(first) = &self.first_in_world else {
+            return self.base_pose * self.tcp_in_frame;
         };
-        for (j, &qi) in self.joints.iter().zip(q).skip(1) {
-            t = j.pose_after(&t, qi);
+        let (mut s, mut c) = ([0.0; LANES], [0.0; LANES]);
+        let mut t = self.base_pose;
+        for (chunk, qs) in q.chunks(LANES).enumerate() {
+            half_sin_cos::<FUSED>(qs, &mut s, &mut c);
+            for (k, &qi) in qs.iter().enumerate() {
+                let i = chunk * LANES + k;
+                t = if i == 0 {
+                    first.local_pose_with(qi, s[k], c[k])
+                } else {
+                    self.joints[i].pose_after(&t, qi, s[k], c[k])
+                };
+            }
         }
         t * self.tcp_in_frame
     }
@@ -488,6 +521,26 @@ impl Chain {
     }
 }
 
+/// [`Chain::joint_frames_into`] compiled twice: for the baseline target and for x86-64 with
+/// AVX2 and FMA (where the half angles' sines and cosines are one vectorised polynomial pass,
+/// see [`crate::trig`]); the build is picked at run time on the first call.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn joint_frames_dispatched(chain: &Chain, q: &[f64], out: &mut [Isometry3<f64>]) {
+    match_target! {
+        "x86_64+avx2+fma" => chain.joint_frames_with::<true>(q, out),
+        _ => chain.joint_frames_with::<false>(q, out),
+    }
+}
+
+/// [`Chain::tcp_pose`], dispatched as [`joint_frames_dispatched`].
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn tcp_pose_dispatched(chain: &Chain, q: &[f64]) -> Isometry3<f64> {
+    match_target! {
+        "x86_64+avx2+fma" => chain.tcp_pose_with::<true>(q),
+        _ => chain.tcp_pose_with::<false>(q),
+    }
+}
+
 impl ChainJoint {
     /// This joint's column of the geometric Jacobian of a world point, given the joint's frame
     /// `f` after its motion: (linear velocity; angular velocity) per unit joint velocity.
@@ -534,31 +587,36 @@ impl ChainJoint {
         }
     }
 
-    /// `parent * self.local_pose(q)`, without rotating a zero origin translation.
+    /// `parent * self.local_pose(q)`, without rotating a zero origin translation; `(s, c)` are
+    /// `sin(q/2)`, `cos(q/2)` (unused by a prismatic joint).
     #[inline(always)]
-    fn pose_after(&self, parent: &Isometry3<f64>, q: f64) -> Isometry3<f64> {
+    fn pose_after(&self, parent: &Isometry3<f64>, q: f64, s: f64, c: f64) -> Isometry3<f64> {
         if self.motion == Motion::Rotation && !self.shifts {
-            let (s, c) = (0.5 * q).sin_cos();
             let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
             Isometry3::from_parts(
                 parent.translation,
                 parent.rotation * UnitQuaternion::new_unchecked(rot),
             )
         } else {
-            parent * self.local_pose(q)
+            parent * self.local_pose_with(q, s, c)
         }
     }
 
     /// Pose of this joint's frame after motion `q`, in the previous frame.
     #[inline]
     pub fn local_pose(&self, q: f64) -> Isometry3<f64> {
+        let (s, c) = match self.motion {
+            Motion::Rotation => (0.5 * q).sin_cos(),
+            Motion::Translation => (0.0, 1.0),
+        };
+        self.local_pose_with(q, s, c)
+    }
+
+    /// [`Self::local_pose`] given `(s, c) = (sin(q/2), cos(q/2))` for a revolute joint.
+    #[inline(always)]
+    fn local_pose_with(&self, q: f64, s: f64, c: f64) -> Isometry3<f64> {
         match self.motion {
             Motion::Rotation => {
-                // std's sin_cos reaches glibc's sincos, which picks FMA code paths at run time:
-                // faster here than libm's portable sincos (measured: 120 vs 137 ns per FK) and
-                // than a Taylor kernel without FMA (fewer instructions, but slower: 149 vs
-                // 129 ns, the fastest of 200 batches each).
-                let (s, c) = (0.5 * q).sin_cos();
                 let rot = self.origin.rotation.into_inner() * c + self.axis_quat * s;
                 Isometry3::from_parts(self.origin.translation, UnitQuaternion::new_unchecked(rot))
             }

@@ -7,6 +7,7 @@ pub mod numeric_ik;
 pub mod pose;
 pub mod robot;
 mod subproblems;
+mod trig;
 pub mod ur_ik;
 
 pub use chain::{Chain, ChainJoint, ChainLink, Frames, Motion};
