@@ -10,10 +10,13 @@
 //! # Narrow phase
 //! Convex pairs go through `narrow.rs` (parry's GJK and EPA on cores grown by radii, hill-climbing
 //! hull supports, and the support-gap lower bound as the reported distance: never larger than
-//! the truth). Non-convex obstacle meshes use parry's `contact`. For a non-convex obstacle mesh (a `TriMesh`), a body that touches no
-//! triangle but lies inside the closed mesh is found with a point-containment test of an interior
-//! point of the body; it is reported with distance `-(gap to the surface)` and the normal pointing
-//! from the surface towards the body's interior point (moving out decreases the depth).
+//! the truth). A non-convex obstacle mesh (a `TriMesh`) goes through the same narrow phase per
+//! triangle (`narrow::contact_mesh`, pruned by the mesh's BVH): a certified lower bound of the
+//! distance to its surface, negative when the body cuts through it. For a CLOSED non-convex
+//! mesh, a body that touches no triangle but lies inside the mesh is found with a
+//! point-containment test of an interior point of the body; it is reported with distance
+//! `-(gap to the surface)` and the normal pointing from the surface towards the body's interior
+//! point (moving out decreases the depth). An open mesh is a surface: it has no inside.
 //!
 //! # Gradient
 //! With the normal `n` pointing from body a's witness point to body b's, the distance
@@ -26,7 +29,6 @@ use nalgebra::{Isometry3, Matrix6xX, Point3, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::partitioning::TraversalAction;
-use parry3d_f64::query;
 
 use crate::bounds::{closest_on_segment, point_segment, segment_segment, segment_segment_points};
 use crate::collision_model::Body;
@@ -263,22 +265,18 @@ impl CollisionWorld {
                 let guess = guess.unwrap_or_else(|| c - closest_on_segment(c, a, e));
                 narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess)
             }
-            None => match query::contact(
-                pose,
-                body.shape.as_ref(),
-                &obs.world,
-                obs.shape.as_ref(),
-                cutoff,
-            ) {
-                Ok(Some(c)) => Some(Hit {
-                    dist: c.dist,
-                    pa: c.point1,
-                    pb: c.point2,
-                    n: c.normal1,
-                }),
-                Ok(None) => None,
-                // Unsupported pair: be conservative (in contact).
-                Err(_) => Some(Hit {
+            // Non-convex mesh: the same narrow phase per triangle (`narrow::contact_mesh`).
+            None => match obs.shape.as_trimesh() {
+                Some(mesh) => narrow::contact_mesh(
+                    pose,
+                    &body.convex,
+                    &body.local_aabb,
+                    &obs.world,
+                    mesh,
+                    cutoff,
+                ),
+                // No other obstacle shape exists (`shape.rs`); be conservative (in contact).
+                None => Some(Hit {
                     dist: f64::NEG_INFINITY,
                     pa: pose.translation,
                     pb: obs.world.translation,
@@ -286,10 +284,10 @@ impl CollisionWorld {
                 }),
             },
         };
-        if obs.convex || matches!(hit, Some(h) if h.dist <= 0.0) {
+        if obs.convex || !obs.solid || matches!(hit, Some(h) if h.dist <= 0.0) {
             return hit;
         }
-        // Non-convex mesh: is the body entirely inside it?
+        // Closed non-convex mesh: is the body entirely inside it?
         let interior = pose.transform_point(point_to_vector(&body.interior_point));
         let proj = obs.shape.project_point(&obs.world, interior, false);
         if !proj.is_inside {
@@ -297,9 +295,20 @@ impl CollisionWorld {
         }
         let gap = match hit {
             Some(h) => h.dist,
-            None => query::distance(pose, body.shape.as_ref(), &obs.world, obs.shape.as_ref())
-                .map(|d| d.distance)
-                .unwrap_or(0.0),
+            None => obs
+                .shape
+                .as_trimesh()
+                .and_then(|mesh| {
+                    narrow::contact_mesh(
+                        pose,
+                        &body.convex,
+                        &body.local_aabb,
+                        &obs.world,
+                        mesh,
+                        FAR,
+                    )
+                })
+                .map_or(0.0, |h| h.dist.max(0.0)),
         };
         let out = interior - proj.point;
         let n = if out.length() > 0.0 {
