@@ -17,7 +17,7 @@
 //! Nothing is clipped except the obstacle distance, so large errors stay visible to the policy.
 
 use nalgebra::Isometry3;
-use prophet_safety::clearance::FEATURE_RANGE;
+use prophet_safety::features::FEATURE_RANGE;
 use prophet_safety::{CollisionWorld, LinkFeature};
 use serde::{Deserialize, Serialize};
 

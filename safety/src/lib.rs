@@ -4,6 +4,7 @@ mod bounds;
 pub mod certify;
 pub mod clearance;
 pub mod collision_model;
+pub mod features;
 pub mod generate;
 mod narrow;
 pub mod repair;
@@ -17,8 +18,9 @@ pub use certify::{
     certify_path, certify_trajectory, check_files, Certificate, CheckError, CheckReport, Violation,
     ViolationKind,
 };
-pub use clearance::{LinkFeature, PairDistance, Witness};
+pub use clearance::{PairDistance, Witness};
 pub use collision_model::Body;
+pub use features::LinkFeature;
 pub use scene::{Scene, SceneError};
 pub use segment::{SegmentCheck, SegmentSettings};
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};

@@ -13,7 +13,7 @@ mod common;
 
 use common::random_q;
 use nalgebra::Vector3;
-use prophet_safety::clearance::FEATURE_RANGE;
+use prophet_safety::features::FEATURE_RANGE;
 use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
 use prophet_safety::{Body, CollisionWorld, LinkFeature, PairDistance, Scene};
 use rand::SeedableRng;
