@@ -164,6 +164,10 @@ fn common_segment(path: &[Vec<f64>], a: &[f64], b: &[f64], hint: &mut usize) -> 
     None
 }
 
+/// How much clearer of the margin than required the start must be for [`Planner::plan`]'s fast
+/// path (a joint goal equal to the start) to answer; nearer the margin the full pipeline does.
+pub const AT_START_SLACK: f64 = 1e-6;
+
 /// Wall-clock time of each stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimings {
@@ -644,6 +648,10 @@ impl Planner {
             Ok(r)
         };
 
+        if let Some(r) = self.at_start(world, start, goals, margin, t0) {
+            return Ok(r);
+        }
+
         let _memo = MemoScope::enter(world, margin);
 
         // 1. The start.
@@ -771,6 +779,73 @@ impl Planner {
         timings.total = done - t0;
         result.timings = timings;
         Ok(result)
+    }
+
+    /// The fast path for a request that asks for no motion: every goal a joint goal and one of
+    /// them bit for bit the start. Returns what the full pipeline returns for it (the first such
+    /// goal, path `[start, goal]`, a one-point trajectory at rest, source "optimizer": the
+    /// zero-length straight line is the optimiser's first seed), certified by the same safety
+    /// predicates: the joint limits, and the start's clearance, a certified lower bound of the
+    /// distance of every checked pair, at least the margin. `None` (the full pipeline decides)
+    /// for anything else: a pose goal among the goals (its IK could fail with an error), a goal
+    /// near but not equal to the start, a start out of limits or within [`AT_START_SLACK`] of
+    /// the margin (so that both paths agree on the boundary), or a spent budget.
+    fn at_start(
+        &self,
+        world: &CollisionWorld,
+        start: &[f64],
+        goals: &[Goal],
+        margin: f64,
+        t0: Instant,
+    ) -> Option<PlanResult> {
+        // The goal the full pipeline ranks first: the first at squared joint distance 0.
+        let mut goal = None;
+        for (g, target) in goals.iter().enumerate() {
+            let GoalTarget::Joints(q) = &target.target else {
+                return None;
+            };
+            let d: f64 = q.iter().zip(start).map(|(a, b)| (a - b) * (a - b)).sum();
+            if goal.is_none() && q.len() == start.len() && d == 0.0 {
+                if q.as_slice() != start {
+                    return None;
+                }
+                goal = Some((g, q));
+            }
+        }
+        let (goal, q) = goal?;
+        // The goal is the start, so one check of the limits covers both.
+        world.chain().validate_joints(start).ok()?;
+        let clearance = world.clearance(start).distance;
+        if !(clearance >= margin + AT_START_SLACK) {
+            return None;
+        }
+        let dof = start.len();
+        let trajectory = TimedTrajectory {
+            points: vec![crate::timing::TimedPoint {
+                time: 0.0,
+                positions: start.to_vec(),
+                velocities: vec![0.0; dof],
+                accelerations: vec![0.0; dof],
+            }],
+        };
+        let done = Instant::now();
+        if done - t0 > self.settings.time_limit {
+            return None;
+        }
+        Some(PlanResult {
+            status: PlanStatus::Solved,
+            trajectory: Some(trajectory),
+            path: Some(vec![start.to_vec(), q.clone()]),
+            goal_index: Some(goal),
+            source: Some(OptimizerSource.name().to_string()),
+            min_clearance: Some(clearance),
+            timings: StageTimings {
+                validate: done - t0,
+                total: done - t0,
+                ..StageTimings::default()
+            },
+            candidates: 1,
+        })
     }
 
     /// Collision-free joint-goal candidates of every goal, nearest to the start first, and the

@@ -174,3 +174,133 @@ fn a_solved_plan_never_reports_more_time_than_its_budget() {
     }
     assert!(solved > 0, "the 1 s budget solves the shipped window scene");
 }
+
+/// The goals of a request as the full pipeline sees them: the same goals with an unreachable
+/// pose goal appended (a pose goal keeps the fast path out; its IK solutions, if any, would
+/// rank behind a joint goal at distance 0, so the outcome is the same).
+fn through_the_full_pipeline(
+    goals: &[prophet_safety::scene::Goal],
+) -> Vec<prophet_safety::scene::Goal> {
+    let far = scene(
+        "",
+        r#"{"pose": {"position": [3.0, 0.0, 0.3], "orientation": [1, 0, 0, 0]}}"#,
+        START,
+    );
+    let mut g = goals.to_vec();
+    g.push(far.goals[0].clone());
+    g
+}
+
+fn joint_goal(q: &[f64]) -> prophet_safety::scene::Goal {
+    prophet_safety::scene::Goal {
+        target: prophet_safety::scene::GoalTarget::Joints(q.to_vec()),
+        position_tolerance: 1e-3,
+        orientation_tolerance: 1e-2,
+    }
+}
+
+#[test]
+fn a_joint_goal_equal_to_the_start_gets_what_the_full_pipeline_returns_at_rest_and_certified() {
+    let s = Scene::from_file(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenes/ur10/ur10_table_medium_demo.json"),
+    )
+    .unwrap();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    // A short budget: at the margin itself the full pipeline searches until it runs out.
+    let settings = PlannerSettings {
+        time_limit: std::time::Duration::from_millis(20),
+        ..Default::default()
+    };
+    let planner = Planner::new(world.chain(), settings).unwrap();
+    // Seeded configurations within the limits: in collision, near the margin and free; the
+    // equal goal first, second (after a goal elsewhere) and twice.
+    let (lo, hi) = world.limits();
+    let (lo, hi) = (lo.to_vec(), hi.to_vec());
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut solved, mut invalid) = (0, 0);
+    for k in 0..150 {
+        let start: Vec<f64> = if k % 3 == 0 {
+            // Near the scene's start: mostly free.
+            s.start
+                .iter()
+                .map(|v| v + 0.2 * (uniform() - 0.5))
+                .collect()
+        } else {
+            lo.iter()
+                .zip(&hi)
+                .map(|(l, h)| {
+                    let (l, h) = (l.max(-3.2), h.min(3.2));
+                    l + (h - l) * uniform()
+                })
+                .collect()
+        };
+        let mut elsewhere = start.clone();
+        elsewhere[0] += 0.3;
+        let goals = match k % 3 {
+            0 => vec![joint_goal(&start)],
+            1 => vec![joint_goal(&elsewhere), joint_goal(&start)],
+            _ => vec![joint_goal(&start), joint_goal(&start)],
+        };
+        // The scene's clearance, and margins just below, at and above the start's clearance
+        // (where the fast path hands over to the full pipeline).
+        let c = world.clearance(&start).distance;
+        for margin in [s.clearance, c - 2e-6, c - 5e-7, c, c + 1e-9] {
+            if !(margin.is_finite() && margin >= 0.0) {
+                continue;
+            }
+            let fast = planner.plan(&world, &start, &goals, margin).unwrap();
+            let full = planner
+                .plan(&world, &start, &through_the_full_pipeline(&goals), margin)
+                .unwrap();
+            assert_eq!(fast.status, full.status, "start {start:?}");
+            assert_eq!(fast.trajectory, full.trajectory);
+            assert_eq!(fast.path, full.path);
+            assert_eq!(fast.goal_index, full.goal_index);
+            assert_eq!(fast.source, full.source);
+            assert_eq!(fast.candidates, full.candidates);
+            match (fast.min_clearance, full.min_clearance) {
+                (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-12, "{a} vs {b}"),
+                (a, b) => assert_eq!(a, b),
+            }
+            if fast.status == PlanStatus::Solved {
+                solved += 1;
+                let traj = fast.trajectory.as_ref().unwrap();
+                assert_eq!(traj.points.len(), 1);
+                let p = &traj.points[0];
+                assert_eq!(p.positions, start);
+                assert!(p
+                    .velocities
+                    .iter()
+                    .chain(&p.accelerations)
+                    .all(|v| *v == 0.0));
+                world.chain().validate_joints(&p.positions).unwrap();
+                // Independent of the planner: the exact clearance at the one configuration.
+                assert!(c >= margin);
+                assert!(fast.timings.total <= planner.settings().time_limit);
+            } else {
+                invalid += 1;
+                assert!(fast.trajectory.is_none());
+                // Closer than the margin: the start is refused (at the margin itself the
+                // segment check may refuse the zero-length line instead: no path).
+                if c < margin {
+                    assert!(
+                        matches!(fast.status, PlanStatus::InvalidStart { .. }),
+                        "{:?}",
+                        fast.status
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        solved >= 50 && invalid >= 50,
+        "{solved} solved, {invalid} invalid starts"
+    );
+}
