@@ -1,7 +1,10 @@
 //! Arm-to-scene signed distances of the UR10 against the independent coal reference vectors of
 //! `tools/reference/clearance_reference.py` (see `tools/reference/README.md`): 50 primitive
 //! scenes x 25 configurations (`clearance_reference_primitives.json`, 1,250 cases) and 4 scenes
-//! with convex mesh obstacles x 25 configurations (`clearance_reference_meshes.json`, 100 cases).
+//! with convex mesh obstacles x 25 configurations (`clearance_reference_meshes.json`, 100 cases);
+//! and, from `tools/reference/mesh_clearance_reference.py`, 6 scenes of closed non-convex mesh
+//! obstacles x 25 configurations (`clearance_reference_concave.json`, 150 cases; see
+//! `compare_concave` for what is compared there).
 //!
 //! The reference covers (robot link, obstacle) pairs only, with each link mesh replaced by its
 //! convex hull, as prophet does. Per case this test checks
@@ -341,4 +344,169 @@ fn convex_mesh_obstacle_distances_match_coal_to_a_tenth_of_a_millimetre() {
     c.report("meshes");
     assert_eq!(c.cases, 100);
     c.assert_within_tolerance("meshes");
+}
+
+/// The comparison of `clearance_reference_concave.json` (closed non-convex mesh obstacles,
+/// `tools/reference/mesh_clearance_reference.py`): coal's BVH distance is a distance to the
+/// mesh SURFACE (minimum over triangles), so
+/// - separated pairs (coal reports no collision and the link is not inside the mesh) must match
+///   to [`MESH_TOL`];
+/// - colliding pairs (coal.collide) must be reported at distance <= 0 (prophet's value is the
+///   deepest per-triangle lower bound; coal's the deepest per-triangle EPA depth: their
+///   difference is printed, not asserted, since neither is a depth into the volume);
+/// - pairs with the link entirely inside the mesh (coal: positive surface distance; the
+///   reference's own ray-parity test says inside) must be reported negative.
+#[derive(Debug, Default)]
+struct ConcaveComparison {
+    cases: usize,
+    separated: Worst,
+    colliding: Worst,
+    colliding_not_negative: Vec<String>,
+    inside: usize,
+    inside_not_negative: Vec<String>,
+    case_minimum: Worst,
+    structural: Vec<String>,
+    max_excess: (f64, String),
+}
+
+fn compare_concave(file: &str) -> ConcaveComparison {
+    let dir = data_dir();
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(file)).unwrap()).unwrap();
+    let mut worlds: HashMap<String, CollisionWorld> = HashMap::new();
+    let mut out = ConcaveComparison::default();
+    let mut active: Vec<PairDistance> = Vec::new();
+    for (ci, case) in doc["cases"].as_array().unwrap().iter().enumerate() {
+        let scene_rel = case["scene"].as_str().unwrap();
+        let world = worlds.entry(scene_rel.to_string()).or_insert_with(|| {
+            let scene = Scene::from_file(dir.join(scene_rel)).unwrap();
+            let world = CollisionWorld::from_scene(&scene).unwrap();
+            assert!(
+                world.obstacles().iter().all(|o| !o.convex && o.solid),
+                "{scene_rel}: every obstacle is a closed non-convex mesh"
+            );
+            world
+        });
+        let q: Vec<f64> = case["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let listed = |field: &str| -> Vec<String> {
+            case[field]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_str().unwrap().to_string())
+                .collect()
+        };
+        let (colliding, inside) = (listed("colliding"), listed("inside"));
+        out.cases += 1;
+        world.active_pairs(&q, ACTIVATION, &mut active);
+        let mut prophet: BTreeMap<String, f64> = BTreeMap::new();
+        for p in &active {
+            let w = &p.witness;
+            if matches!(w.b, Body::Obstacle(_)) {
+                let key = format!("{}|{}", world.name(w.a), world.name(w.b));
+                let d = prophet.entry(key).or_insert(f64::INFINITY);
+                *d = d.min(w.distance);
+            }
+        }
+        let where_ = |extra: &str| format!("case {ci} ({scene_rel}) {extra}");
+        let mut separated_min = f64::INFINITY;
+        let mut prophet_separated_min = f64::INFINITY;
+        for (key, v) in case["pairs"].as_object().unwrap() {
+            let d_ref = v.as_f64().unwrap();
+            let Some(&d) = prophet.get(key) else {
+                out.structural
+                    .push(where_(&format!("{key} (coal {d_ref}) not reported")));
+                continue;
+            };
+            let at = || where_(&format!("{key}: prophet {d:.12} coal {d_ref:.12}"));
+            if inside.contains(key) {
+                out.inside += 1;
+                if d >= 0.0 {
+                    out.inside_not_negative.push(at());
+                }
+            } else if colliding.contains(key) {
+                out.colliding.add((d - d_ref).abs(), f64::INFINITY, at);
+                if d > 1e-9 {
+                    out.colliding_not_negative.push(at());
+                }
+            } else {
+                out.separated.add((d - d_ref).abs(), MESH_TOL, at);
+                if d - d_ref > out.max_excess.0 || out.max_excess.1.is_empty() {
+                    out.max_excess = (d - d_ref, at());
+                }
+                separated_min = separated_min.min(d_ref);
+                prophet_separated_min = prophet_separated_min.min(d);
+            }
+        }
+        for key in prophet.keys() {
+            if case["pairs"].get(key).is_none() {
+                out.structural
+                    .push(where_(&format!("{key} reported but not in the reference")));
+            }
+        }
+        if colliding.is_empty() && inside.is_empty() {
+            out.case_minimum.add(
+                (prophet_separated_min - separated_min).abs(),
+                MESH_TOL,
+                || {
+                    where_(&format!(
+                        "prophet {prophet_separated_min:.12} coal {separated_min:.12}"
+                    ))
+                },
+            );
+        }
+    }
+    out
+}
+
+// Distances to non-convex meshes come from the certified narrow phase per triangle
+// (`narrow::contact_mesh`); before it they were parry's `contact` on the TriMesh, outside the
+// lower-bound correction, and had no reference.
+#[test]
+fn non_convex_mesh_obstacle_distances_match_coal_to_a_tenth_of_a_millimetre() {
+    let c = compare_concave("clearance_reference_concave.json");
+    eprintln!(
+        "non-convex meshes: {} cases; separated pairs n={} max|diff|={:.3e} failures(>{MESH_TOL:.0e})={} worst at {}",
+        c.cases, c.separated.n, c.separated.max_diff, c.separated.failures, c.separated.at
+    );
+    eprintln!(
+        "  largest prophet - coal over separated pairs: {:.3e} at {}",
+        c.max_excess.0, c.max_excess.1
+    );
+    eprintln!(
+        "  colliding pairs n={} (not negative: {}), |prophet - coal| per-triangle depth at most {:.3e} at {}",
+        c.colliding.n,
+        c.colliding_not_negative.len(),
+        c.colliding.max_diff,
+        c.colliding.at
+    );
+    eprintln!(
+        "  links entirely inside a mesh: {} (not negative: {})",
+        c.inside,
+        c.inside_not_negative.len()
+    );
+    eprintln!(
+        "  case minimum over separated pairs (cases without contact) n={} max|diff|={:.3e}",
+        c.case_minimum.n, c.case_minimum.max_diff
+    );
+    assert_eq!(c.cases, 150);
+    assert!(c.structural.is_empty(), "{:?}", c.structural);
+    assert!(c.separated.n > 1_000 && c.colliding.n > 10, "{c:?}");
+    assert_eq!(c.separated.failures, 0, "{:?}", c.separated);
+    assert_eq!(c.case_minimum.failures, 0, "{:?}", c.case_minimum);
+    assert!(
+        c.colliding_not_negative.is_empty(),
+        "{:?}",
+        c.colliding_not_negative
+    );
+    assert!(
+        c.inside_not_negative.is_empty(),
+        "{:?}",
+        c.inside_not_negative
+    );
 }

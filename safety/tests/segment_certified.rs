@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use prophet_safety::{CollisionWorld, SegmentCheck};
+use prophet_safety::{Body, CollisionWorld, SegmentCheck};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -41,17 +41,63 @@ struct Tally {
     misses: usize,
     false_alarms: usize,
     late_start: usize,
+    /// Certified-unsafe segments whose witness is a non-convex mesh obstacle.
+    mesh_unsafe: usize,
 }
 
 fn run(seed: u64, scenes: usize, per_scene: usize) -> Tally {
-    let mut tally = Tally::default();
-    for sc in 0..scenes {
-        let world = random_world(
+    run_in(seed, scenes, per_scene, |sc| {
+        random_world(
             &format!("seg_{seed}_{sc}"),
             seed * 1000 + sc as u64,
             40,
             0.3,
+        )
+    })
+}
+
+/// A scene of `meshes` closed non-convex meshes (the U channel, L bracket and plus prism of the
+/// coal reference, `tools/reference/mesh_clearance_reference.py`) at random poses in the UR10's
+/// workspace shell, and `primitives` random primitives.
+fn non_convex_world(name: &str, seed: u64, meshes: usize, primitives: usize) -> CollisionWorld {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dir = repo().join("safety/tests/data/clearance_scenes/meshes");
+    let mut obstacles = random_obstacles(&mut rng, primitives, 0.25);
+    for i in 0..meshes {
+        let (r, th, z) = (
+            rng.random_range(0.35..1.2),
+            rng.random_range(-3.14..3.14),
+            rng.random_range(-0.2..1.2),
         );
+        let file = dir.join(format!("concave_{}.stl", i % 3));
+        obstacles.push(serde_json::json!({
+            "name": format!("mesh{i}"),
+            "pose": {"position": [r * f64::cos(th), r * f64::sin(th), z], "orientation": random_quat(&mut rng)},
+            "mesh": {"path": file.display().to_string()}
+        }));
+    }
+    let world = CollisionWorld::from_scene(&load(name, &ur10_scene(obstacles))).unwrap();
+    assert_eq!(
+        world
+            .obstacles()
+            .iter()
+            .filter(|o| !o.convex && o.solid)
+            .count(),
+        meshes,
+        "every mesh is a closed non-convex mesh"
+    );
+    world
+}
+
+fn run_in(
+    seed: u64,
+    scenes: usize,
+    per_scene: usize,
+    make: impl Fn(usize) -> CollisionWorld,
+) -> Tally {
+    let mut tally = Tally::default();
+    for sc in 0..scenes {
+        let world = make(sc);
         let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + sc as u64);
         for _ in 0..per_scene {
             let qa = random_q(&mut rng, &world);
@@ -64,9 +110,17 @@ fn run(seed: u64, scenes: usize, per_scene: usize) -> Tally {
             let cert = world.segment_is_safe(&qa, &qb, margin);
             tally.segments += 1;
             match (&dense, &cert) {
-                (Some(t), SegmentCheck::Unsafe { t_start, .. }) => {
+                (
+                    Some(t),
+                    SegmentCheck::Unsafe {
+                        t_start, witness, ..
+                    },
+                ) => {
                     tally.dense_unsafe += 1;
                     tally.certified_unsafe += 1;
+                    if matches!(witness.b, Body::Obstacle(o) if !world.obstacles()[o].convex) {
+                        tally.mesh_unsafe += 1;
+                    }
                     // The certified interval starts no later than the first sampled violation.
                     if *t_start > *t + 1e-12 {
                         tally.late_start += 1;
@@ -123,6 +177,58 @@ fn certified_segments_never_miss_a_densely_sampled_violation() {
     assert!(
         t.dense_unsafe > 500,
         "the scenes must be cluttered enough to test anything"
+    );
+    assert_eq!(t.misses, 0, "{t:?}");
+    assert_eq!(t.late_start, 0, "{t:?}");
+}
+
+#[test]
+fn certified_segments_never_miss_a_densely_sampled_violation_near_non_convex_meshes() {
+    // 2,000 segments over 8 seeded scenes of 6 closed non-convex meshes and 4 primitives.
+    let tallies: Vec<Tally> = std::thread::scope(|s| {
+        let h: Vec<_> = (0..2u64)
+            .map(|seed| {
+                s.spawn(move || {
+                    run_in(seed + 11, 4, 250, |sc| {
+                        non_convex_world(
+                            &format!("seg_mesh_{seed}_{sc}"),
+                            seed * 1000 + sc as u64 + 500,
+                            6,
+                            4,
+                        )
+                    })
+                })
+            })
+            .collect();
+        h.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mut t = Tally::default();
+    for x in tallies {
+        t.segments += x.segments;
+        t.dense_unsafe += x.dense_unsafe;
+        t.certified_unsafe += x.certified_unsafe;
+        t.misses += x.misses;
+        t.false_alarms += x.false_alarms;
+        t.late_start += x.late_start;
+        t.mesh_unsafe += x.mesh_unsafe;
+    }
+    let dense_safe = t.segments - t.dense_unsafe;
+    println!(
+        "non-convex meshes: segments {}, dense-unsafe {} ({} with a mesh witness), certified-unsafe {}, misses {}, false alarms {} ({:.2} % of the {} densely safe segments), late interval starts {}",
+        t.segments,
+        t.dense_unsafe,
+        t.mesh_unsafe,
+        t.certified_unsafe,
+        t.misses,
+        t.false_alarms,
+        100.0 * t.false_alarms as f64 / dense_safe.max(1) as f64,
+        dense_safe,
+        t.late_start
+    );
+    assert!(t.segments >= 2_000);
+    assert!(
+        t.dense_unsafe > 100 && t.mesh_unsafe > 50,
+        "the scenes must be cluttered enough to test anything: {t:?}"
     );
     assert_eq!(t.misses, 0, "{t:?}");
     assert_eq!(t.late_start, 0, "{t:?}");
