@@ -36,6 +36,8 @@ enum Command {
     Client(cli::client::ClientArgs),
     /// Train a policy: `prophet train --algo td3 --scenes FAMILY|FILES --steps N -o DIR`.
     Train(cli::train::TrainArgs),
+    /// Re-run the paper's tables: `prophet experiment table5|table6|lambda2|nf [--quick]`.
+    Experiment(cli::experiment::ExperimentArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::Serve(args) => cli::serve::run(args),
         Command::Client(args) => cli::client::run(args),
         Command::Train(args) => cli::train::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
     };
     result.unwrap_or_else(|e| e.report())
 }

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod check;
 pub mod client;
 pub mod common;
+pub mod experiment;
 pub mod fk;
 pub mod ik;
 pub mod plan;
