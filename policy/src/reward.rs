@@ -26,6 +26,21 @@
 //!   [0, 1].
 //! - Domains: `m1` is clamped to [0, c2/2] and `m2` to [0, c2], the domains the paper states
 //!   (a penetrating arm has m1 = 0; a TCP beyond the goal's influence has m2 = c2).
+//! - Terminal terms (not in the paper). Eq. 15 pays a negative reward on nearly every step and
+//!   nothing after the episode ends, so a collision *ends the negative rewards*: a learner can
+//!   prefer an early collision to a long approach. COR here adds, on the step that ends the
+//!   episode:
+//!   - on a collision, the **absorbing continuation**: the discounted eq.-15 rewards the arm would
+//!     still collect if it stayed frozen at the colliding configuration until `N_step`
+//!     (`sum_{k=1}^{N_step - t - 1} gamma^k r(t + k)`, `gamma` = [`CorSettings::terminal_discount`],
+//!     the learner's discount), minus a fixed [`CorSettings::collision_penalty`]. Colliding is
+//!     then never better than stopping just before the obstacle (zero actions pay the same
+//!     frozen rewards without the penalty). `terminal_discount = 0` and `collision_penalty = 0`
+//!     give the paper's eq. 15 back;
+//!   - on reaching the goal, [`CorSettings::success_bonus`]: near the goal eq. 15 can be positive
+//!     (at most `k2 + k3 / 2` = 0.1 per step: `r_pose <= 0`, `r_apf <= 1`, `r_step <= 1/2`), so
+//!     hovering just outside the tolerance could pay up to `0.1 / (1 - gamma)` = 3.3 at
+//!     gamma 0.97 while reaching ends the rewards. The default bonus, 5, makes reaching better.
 
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +62,14 @@ pub struct CorSettings {
     pub phi: f64,
     /// Steps per episode in `r_step` (default 300).
     pub n_step: usize,
+    /// Departure (see the module doc): subtracted on a colliding step, after the absorbing
+    /// continuation (default 1, the sparse baseline's penalty).
+    pub collision_penalty: f64,
+    /// Departure: the discount of the absorbing continuation paid on a colliding step; set it to
+    /// the learner's gamma (default 0.97, the paper's). 0 leaves the continuation out.
+    pub terminal_discount: f64,
+    /// Departure: added on the step that reaches the goal (default 5).
+    pub success_bonus: f64,
 }
 
 impl Default for CorSettings {
@@ -59,6 +82,9 @@ impl Default for CorSettings {
             c2: 1.6,
             phi: 0.97,
             n_step: 300,
+            collision_penalty: 1.0,
+            terminal_discount: 0.97,
+            success_bonus: 5.0,
         }
     }
 }
@@ -152,6 +178,14 @@ impl CorSettings {
         check("c2", self.c2, self.c2 > 0.0, "finite and > 0")?;
         check("c1", self.c1, self.c1 <= self.c2 / 2.0, "at most c2 / 2")?;
         check("n_step", self.n_step as f64, self.n_step > 0, "> 0")?;
+        check("collision_penalty", self.collision_penalty, true, "finite")?;
+        check(
+            "terminal_discount",
+            self.terminal_discount,
+            (0.0..1.0).contains(&self.terminal_discount),
+            "in [0, 1)",
+        )?;
+        check("success_bonus", self.success_bonus, true, "finite")?;
         Ok(())
     }
 
@@ -193,11 +227,46 @@ impl CorSettings {
         -((t_step as f64 + 1.0) / self.n_step as f64) + 0.5
     }
 
-    /// The total (eq. 15).
-    pub fn reward(&self, inputs: &RewardInputs) -> f64 {
+    /// Eq. 15 alone: `k1 r_pose + k2 r_apf + k3 r_step`, without the terminal terms.
+    pub fn shaped(&self, inputs: &RewardInputs) -> f64 {
         self.k1 * self.r_pose(inputs.position_error, inputs.rotation_error)
             + self.k2 * self.r_apf(inputs.min_obstacle_distance, inputs.position_error)
             + self.k3 * self.r_step(inputs.t_step)
+    }
+
+    /// The absorbing continuation of a collision at `inputs` (see the module doc): the
+    /// discounted eq.-15 rewards of staying at the colliding configuration on steps
+    /// `t_step + 1 .. N_step - 1`.
+    pub fn absorbing_continuation(&self, inputs: &RewardInputs) -> f64 {
+        let gamma = self.terminal_discount;
+        let (mut total, mut weight) = (0.0, 1.0);
+        for t in inputs.t_step + 1..self.n_step {
+            weight *= gamma;
+            if weight < 1e-12 {
+                break;
+            }
+            total += weight
+                * self.shaped(&RewardInputs {
+                    t_step: t,
+                    ..*inputs
+                });
+        }
+        total
+    }
+
+    /// The step's reward: eq. 15, plus on a colliding step the absorbing continuation minus
+    /// the collision penalty, plus on a reaching step the success bonus (departures: see the
+    /// module doc).
+    pub fn reward(&self, inputs: &RewardInputs) -> f64 {
+        let mut r = self.shaped(inputs);
+        if inputs.collided {
+            // Departure from the paper: without it an early collision ends the negative rewards.
+            r += self.absorbing_continuation(inputs) - self.collision_penalty;
+        } else if inputs.reached {
+            // Departure from the paper: reaching must beat hovering just outside the tolerance.
+            r += self.success_bonus;
+        }
+        r
     }
 }
 

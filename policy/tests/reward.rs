@@ -22,6 +22,11 @@ fn the_defaults_are_the_papers_weights() {
         (c.k1, c.k2, c.k3, c.c1, c.c2, c.phi, c.n_step),
         (1.0, 0.05, 0.1, 0.05, 1.6, 0.97, 300)
     );
+    // The terminal terms are ours, not the paper's (see the module doc of reward.rs).
+    assert_eq!(
+        (c.collision_penalty, c.terminal_discount, c.success_bonus),
+        (1.0, 0.97, 5.0)
+    );
     assert!(c.validate().is_ok());
     assert!(matches!(RewardSettings::default(), RewardSettings::Cor(d) if d == c));
 }
@@ -268,4 +273,168 @@ fn reward_settings_round_trip_through_json() {
     }
     let partial: RewardSettings = serde_json::from_str(r#"{"kind":"cor","k1":2.0}"#).unwrap();
     assert!(matches!(partial, RewardSettings::Cor(c) if c.k1 == 2.0 && c.k2 == 0.05));
+}
+
+/// The paper's eq. 15 alone: COR without the terminal terms.
+fn paper_only() -> CorSettings {
+    CorSettings {
+        collision_penalty: 0.0,
+        terminal_discount: 0.0,
+        success_bonus: 0.0,
+        ..CorSettings::default()
+    }
+}
+
+fn random_inputs(rng: &mut ChaCha8Rng) -> RewardInputs {
+    RewardInputs {
+        position_error: rng.random_range(0.0..2.5),
+        rotation_error: rng.random_range(0.0..std::f64::consts::PI),
+        min_obstacle_distance: rng.random_range(-0.05..1.0),
+        t_step: rng.random_range(0..300),
+        reached: false,
+        collided: false,
+    }
+}
+
+/// `sum_{k=0}^{n-1} gamma^k r_k` written out, the reference for the returns below.
+fn discounted(rewards: &[f64], gamma: f64) -> f64 {
+    rewards
+        .iter()
+        .enumerate()
+        .map(|(k, r)| gamma.powi(k as i32) * r)
+        .sum()
+}
+
+#[test]
+fn without_the_terminal_terms_cor_is_eq_15_on_every_step() {
+    let c = paper_only();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for _ in 0..2_000 {
+        let mut inputs = random_inputs(&mut rng);
+        let plain = c.shaped(&inputs);
+        inputs.collided = true;
+        assert_eq!(c.reward(&inputs), plain);
+        inputs.collided = false;
+        inputs.reached = true;
+        assert_eq!(c.reward(&inputs), plain);
+    }
+}
+
+#[test]
+fn with_eq_15_alone_an_early_collision_beats_holding_the_same_state() {
+    // The property the terminal terms remove: the per-step rewards are negative far from the
+    // goal, so ending the episode by a collision on step 0 pays more than holding still.
+    let c = paper_only();
+    let state = RewardInputs {
+        position_error: 0.8,
+        rotation_error: 1.0,
+        min_obstacle_distance: 0.3,
+        t_step: 0,
+        reached: false,
+        collided: false,
+    };
+    let hold: Vec<f64> = (0..300)
+        .map(|t| c.shaped(&RewardInputs { t_step: t, ..state }))
+        .collect();
+    let collide = c.reward(&RewardInputs {
+        collided: true,
+        ..state
+    });
+    assert!(collide > discounted(&hold, 0.97) + 10.0);
+}
+
+#[test]
+fn a_colliding_step_pays_what_holding_the_state_to_n_step_would_minus_the_penalty() {
+    let c = CorSettings::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    for _ in 0..500 {
+        let state = random_inputs(&mut rng);
+        // Holding the colliding configuration from step t to N_step - 1, discounted to step t.
+        let hold: Vec<f64> = (state.t_step..c.n_step)
+            .map(|t| c.shaped(&RewardInputs { t_step: t, ..state }))
+            .collect();
+        let collide = c.reward(&RewardInputs {
+            collided: true,
+            ..state
+        });
+        let expected = discounted(&hold, c.terminal_discount) - c.collision_penalty;
+        assert!(
+            close(collide, expected, 1e-9),
+            "{collide} vs {expected} at {state:?}"
+        );
+        // So a collision never pays more than holding still (zero actions) until the limit.
+        assert!(collide < discounted(&hold, c.terminal_discount));
+    }
+    // On the last step there is nothing to continue: eq. 15 minus the penalty.
+    let last = RewardInputs {
+        t_step: c.n_step - 1,
+        collided: true,
+        ..random_inputs(&mut rng)
+    };
+    assert!(close(
+        c.reward(&last),
+        c.shaped(&last) - c.collision_penalty,
+        1e-12
+    ));
+}
+
+#[test]
+fn reaching_pays_the_bonus_which_beats_hovering_outside_the_tolerance_forever() {
+    let c = CorSettings::default();
+    let near = RewardInputs {
+        position_error: 0.0,
+        rotation_error: 0.0,
+        min_obstacle_distance: 1.0,
+        t_step: 0,
+        reached: false,
+        collided: false,
+    };
+    // The best eq.-15 step there is (at the goal, far from obstacles, on step 0) is positive.
+    let best = c.shaped(&near);
+    assert!(close(best, 0.05 + 0.1 * (0.5 - 1.0 / 300.0), 1e-12));
+    // Hovering for ever at that reward pays less than the bonus.
+    let hover = best / (1.0 - c.terminal_discount);
+    let reach = c.reward(&RewardInputs {
+        reached: true,
+        ..near
+    });
+    assert!(close(reach, best + c.success_bonus, 1e-12));
+    assert!(c.success_bonus > hover, "{} vs {hover}", c.success_bonus);
+}
+
+#[test]
+fn bad_terminal_terms_are_rejected_with_the_field_named() {
+    for (bad, name) in [
+        (
+            CorSettings {
+                terminal_discount: 1.0,
+                ..CorSettings::default()
+            },
+            "terminal_discount",
+        ),
+        (
+            CorSettings {
+                terminal_discount: -0.1,
+                ..CorSettings::default()
+            },
+            "terminal_discount",
+        ),
+        (
+            CorSettings {
+                collision_penalty: f64::NAN,
+                ..CorSettings::default()
+            },
+            "collision_penalty",
+        ),
+        (
+            CorSettings {
+                success_bonus: f64::INFINITY,
+                ..CorSettings::default()
+            },
+            "success_bonus",
+        ),
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+    }
 }
