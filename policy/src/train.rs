@@ -3,9 +3,28 @@
 //! learning curve as CSV and PNG.
 //!
 //! One environment step, then (after `warmup_steps` of uniformly random actions) one gradient
-//! update per step from a uniform batch of the memory. Episodes end on termination (the
+//! update per step from a batch of the replay memory. Episodes end on termination (the
 //! transition stored as terminal: no bootstrapping) or on truncation (stored as not terminal:
 //! the learner bootstraps from the next observation).
+//!
+//! [`train`] uses a plain FIFO memory; [`train_with`] takes any [`ReplayMemory`], e.g. EDS's
+//! dual memory (`--eds`: the batch split of eq. 9 at each environment step, the successful-
+//! trajectory filter on each stored episode). [`MethodSettings`] names the paper's switches
+//! (`--pac`, `--eds`, `--cor`, `--lambda2`, `--prophet-every`, `--demos`) as one validated value.
+//!
+//! # Outputs of `prophet train` (what an experiment runner reads)
+//! - `curve.csv`, one line per evaluation ([`curve_csv`]): `step, episodes, updates,
+//!   train_success, eval_success, eval_return, seconds` (`episodes` = training episodes ended
+//!   by then, `train_success` over the last `success_window` of them).
+//! - `episodes.csv`, one line per training episode in the order they ended ([`episodes_csv`]):
+//!   `episode` (1-based index), `end_step` (the environment step that ended it), `length`,
+//!   `outcome` (`reached`, `collided` or `time_limit`), `success` (1 when reached, else 0) and
+//!   `return` (the undiscounted sum of its rewards). Success over episodes 1-500, 501-1000 and
+//!   1001-2000 (the paper's Table 5) is the mean of `success` over those rows.
+//! - The JSON summary (stdout) with, besides the final evaluation: `policy_updates` (actor
+//!   gradient steps over every set, the prophet's included) and `policy_updates_per_1000_steps`
+//!   (the paper's Table 6 "sample utilisation"), and `steps_to_90` (the first evaluation step
+//!   whose evaluation success is at least 0.9; `null` when none was).
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -15,9 +34,86 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::algo::pac::PacSettings;
 use crate::algo::Learner;
+use crate::eds::EdsSettings;
 use crate::environment::{Environment, Outcome};
-use crate::memory::{Batch, FifoBank, MemoryError, TransitionRef};
+use crate::memory::{Batch, FifoBank, MemoryError, ReplayMemory, TransitionRef};
+
+/// The paper's method switches: which of PAC, EDS and COR a run uses, and their numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MethodSettings {
+    /// PAC (`--pac`): the prophet actor-critic over the base learner, with its settings
+    /// (`--lambda2`, `--prophet-every`); `None` trains the base learner alone.
+    pub pac: Option<PacSettings>,
+    /// EDS (`--eds`): the dual memory with its settings; `None` uses one FIFO memory.
+    pub eds: Option<EdsSettings>,
+    /// COR (`--cor`); false pays the sparse baseline reward.
+    pub cor: bool,
+    /// Expert demonstrations to make (`--demos`, default 20, the paper's "a few"): they seed
+    /// EDS's expert memory and initialise PAC's prophet. Used only with PAC or EDS; 0 makes
+    /// none (EDS then starts with an empty expert memory, PAC with an uninitialised prophet).
+    pub demos: usize,
+}
+
+impl Default for MethodSettings {
+    fn default() -> Self {
+        MethodSettings {
+            pac: None,
+            eds: None,
+            cor: false,
+            demos: 20,
+        }
+    }
+}
+
+impl MethodSettings {
+    /// The variant's name in the paper's style: `td3`, `td3_pac`, `td3_eds`, `td3_cor`,
+    /// `td3_pac_eds`, ..., and `td3_pec` for all three.
+    pub fn variant_name(&self, algo: &str) -> String {
+        let parts: Vec<&str> = [
+            (self.pac.is_some(), "pac"),
+            (self.eds.is_some(), "eds"),
+            (self.cor, "cor"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+        .collect();
+        match parts.len() {
+            0 => algo.to_string(),
+            3 => format!("{algo}_pec"),
+            _ => format!("{algo}_{}", parts.join("_")),
+        }
+    }
+
+    /// Demonstrations are made only for PAC or EDS.
+    pub fn wants_demonstrations(&self) -> bool {
+        self.demos > 0 && (self.pac.is_some() || self.eds.is_some())
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        if let Some(pac) = &self.pac {
+            pac.validate().map_err(|e| TrainError::Method {
+                part: "pac",
+                message: e.to_string(),
+            })?;
+        }
+        if let Some(eds) = &self.eds {
+            eds.validate().map_err(|e| TrainError::Method {
+                part: "eds",
+                message: e.to_string(),
+            })?;
+        }
+        if self.demos > 10_000 {
+            return Err(TrainError::InvalidSetting {
+                name: "demos",
+                reason: "at most 10,000 demonstrations",
+            });
+        }
+        Ok(())
+    }
+}
 
 /// How a training run goes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,6 +202,8 @@ pub enum TrainError {
     Memory(#[from] MemoryError),
     #[error("{path}: {message}")]
     Output { path: String, message: String },
+    #[error("{part}: {message}")]
+    Method { part: &'static str, message: String },
 }
 
 impl TrainError {
@@ -115,6 +213,7 @@ impl TrainError {
             TrainError::DimensionMismatch { .. } => "dimension_mismatch",
             TrainError::Memory(_) => "memory",
             TrainError::Output { .. } => "output",
+            TrainError::Method { .. } => "invalid_method_setting",
         }
     }
 }
@@ -148,6 +247,19 @@ pub struct CurvePoint {
     pub seconds: f64,
 }
 
+/// One training episode, in the order episodes ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeRecord {
+    /// 1-based.
+    pub episode: u64,
+    /// The environment step that ended it.
+    pub end_step: u64,
+    pub length: u64,
+    pub outcome: Outcome,
+    /// Undiscounted sum of its rewards.
+    pub episode_return: f64,
+}
+
 /// What the loop reports on every step (for progress bars and logs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
@@ -163,11 +275,30 @@ pub struct Progress {
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainReport {
     pub curve: Vec<CurvePoint>,
+    /// Every training episode that ended, in order.
+    pub episode_log: Vec<EpisodeRecord>,
     pub episodes: u64,
     pub updates: u64,
+    /// Actor gradient steps over every set (see [`crate::algo::UpdateStats::policy_updates`]).
+    pub policy_updates: u64,
     pub seconds: f64,
     /// The last evaluation (at the final step).
     pub final_evaluation: Evaluation,
+}
+
+impl TrainReport {
+    /// Policy updates per thousand environment steps (Table 6's sample utilisation).
+    pub fn policy_updates_per_1000_steps(&self, steps: u64) -> f64 {
+        self.policy_updates as f64 * 1000.0 / steps.max(1) as f64
+    }
+
+    /// The first evaluation step with an evaluation success of at least `level`.
+    pub fn steps_to(&self, level: f64) -> Option<u64> {
+        self.curve
+            .iter()
+            .find(|p| p.eval_success >= level)
+            .map(|p| p.step)
+    }
 }
 
 /// Runs `episodes` deterministic episodes of `learner` in `env`.
@@ -221,6 +352,21 @@ pub fn train(
     observer: &mut dyn FnMut(&Progress),
 ) -> Result<TrainReport, TrainError> {
     settings.validate()?;
+    let mut memory = FifoBank::new(settings.memory_capacity)?;
+    train_with(learner, env, make_eval_env, settings, &mut memory, observer)
+}
+
+/// [`train`] with a given replay memory (`settings.memory_capacity` is then unused): e.g.
+/// EDS's [`DualMemory`](crate::eds::DualMemory), seeded with demonstrations beforehand.
+pub fn train_with(
+    learner: &mut dyn Learner,
+    env: &mut dyn Environment,
+    make_eval_env: &mut dyn FnMut() -> Box<dyn Environment>,
+    settings: &TrainSettings,
+    memory: &mut dyn ReplayMemory,
+    observer: &mut dyn FnMut(&Progress),
+) -> Result<TrainReport, TrainError> {
+    settings.validate()?;
     let (obs_dim, action_dim) = (env.observation_dim(), env.action_dim());
     if (obs_dim, action_dim) != (learner.observation_dim(), learner.action_dim()) {
         return Err(TrainError::DimensionMismatch {
@@ -241,10 +387,11 @@ pub fn train(
     let mut eval_rng = ChaCha8Rng::seed_from_u64(settings.seed);
     eval_rng.set_stream(4);
 
-    let mut memory = FifoBank::new(settings.memory_capacity)?;
     let mut batch = Batch::with_capacity(obs_dim, action_dim, settings.batch_size);
     let mut window: VecDeque<bool> = VecDeque::with_capacity(settings.success_window);
-    let (mut episodes, mut updates) = (0u64, 0u64);
+    let (mut episodes, mut updates, mut policy_updates) = (0u64, 0u64, 0u64);
+    let mut episode_log = Vec::new();
+    let (mut episode_return, mut episode_length) = (0.0f64, 0u64);
     let mut curve = Vec::new();
     let mut final_evaluation = None;
     let mut obs = env.reset();
@@ -257,16 +404,29 @@ pub fn train(
             learner.act(&obs, true, &mut act_rng)
         };
         let result = env.step(&action);
-        memory.push_ref(TransitionRef {
-            obs: &obs,
-            action: &action,
-            reward: result.reward,
-            next_obs: &result.observation,
-            terminated: result.outcome.terminated(),
-            reached: result.outcome == Outcome::Reached,
-        })?;
+        memory.store(
+            TransitionRef {
+                obs: &obs,
+                action: &action,
+                reward: result.reward,
+                next_obs: &result.observation,
+                terminated: result.outcome.terminated(),
+                reached: result.outcome == Outcome::Reached,
+            },
+            result.outcome,
+        )?;
+        episode_return += f64::from(result.reward);
+        episode_length += 1;
         if result.outcome.done() {
             episodes += 1;
+            episode_log.push(EpisodeRecord {
+                episode: episodes,
+                end_step: step,
+                length: episode_length,
+                outcome: result.outcome,
+                episode_return,
+            });
+            (episode_return, episode_length) = (0.0, 0);
             if window.len() == settings.success_window {
                 window.pop_front();
             }
@@ -277,9 +437,10 @@ pub fn train(
         }
         if step > settings.warmup_steps {
             for _ in 0..settings.updates_per_step {
-                memory.sample_into(&mut batch_rng, settings.batch_size, &mut batch)?;
-                learner.update(&batch, &mut update_rng);
+                memory.draw(&mut batch_rng, step, settings.batch_size, &mut batch)?;
+                let stats = learner.update(&batch, &mut update_rng);
                 updates += 1;
+                policy_updates += u64::from(stats.policy_updates);
             }
         }
         let train_success = if window.is_empty() {
@@ -320,8 +481,10 @@ pub fn train(
     }
     Ok(TrainReport {
         curve,
+        episode_log,
         episodes,
         updates,
+        policy_updates,
         seconds: started.elapsed().as_secs_f64(),
         final_evaluation: final_evaluation.expect("the last step evaluates"),
     })
@@ -344,6 +507,36 @@ pub fn curve_csv(curve: &[CurvePoint]) -> String {
         ));
     }
     out
+}
+
+/// The episode log as CSV (see the module doc): `episode,end_step,length,outcome,success,return`.
+pub fn episodes_csv(log: &[EpisodeRecord]) -> String {
+    let mut out = String::from("episode,end_step,length,outcome,success,return\n");
+    for e in log {
+        let outcome = match e.outcome {
+            Outcome::Reached => "reached",
+            Outcome::Collided => "collided",
+            Outcome::TimeLimit => "time_limit",
+            Outcome::Running => "running",
+        };
+        out.push_str(&format!(
+            "{},{},{},{outcome},{},{:.4}\n",
+            e.episode,
+            e.end_step,
+            e.length,
+            u8::from(e.outcome == Outcome::Reached),
+            e.episode_return
+        ));
+    }
+    out
+}
+
+/// Writes [`episodes_csv`] to `path`.
+pub fn write_episodes_csv(log: &[EpisodeRecord], path: &Path) -> Result<(), TrainError> {
+    std::fs::write(path, episodes_csv(log)).map_err(|e| TrainError::Output {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// Writes [`curve_csv`] to `path`.

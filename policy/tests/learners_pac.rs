@@ -2,9 +2,11 @@
 //! of eq. 8, and the (1 - d) mask of the prophet auxiliary loss.
 #![cfg(feature = "train")]
 
-use prophet_policy::algo::pac::{select, Chosen, Pac, PacSettings};
+use prophet_policy::algo::imitation::ImitationSettings;
+use prophet_policy::algo::learner::act_one;
+use prophet_policy::algo::pac::{select, Chosen, Pac, PacEvaluation, PacSettings};
 use prophet_policy::algo::{Algo, ChaCha8Rng, Learner, LearnerSettings, SeedableRng};
-use prophet_policy::memory::Batch;
+use prophet_policy::memory::{Batch, Transition};
 use rand::Rng;
 
 /// Small networks; libtorch on one thread (its OpenMP pool spins badly on a loaded machine).
@@ -115,6 +117,7 @@ fn the_auxiliary_loss_gives_no_gradient_where_the_goal_was_reached() {
                 lambda1: 0.0,
                 lambda2: 1.0,
                 prophet_every: 1,
+                ..PacSettings::default()
             };
             let mut pac = Pac::new(algo, 4, 2, &small(), settings, &mut rng).unwrap();
             let b = batch(&mut rng, 16, reached);
@@ -136,17 +139,176 @@ fn the_auxiliary_loss_gives_no_gradient_where_the_goal_was_reached() {
 }
 
 #[test]
-fn deterministic_actions_and_the_checkpoint_actor_are_the_original_set() {
+fn deterministic_actions_are_eq_3_over_both_deterministic_actions() {
+    for algo in Algo::ALL {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let pac = Pac::new(algo, 4, 2, &small(), PacSettings::default(), &mut rng).unwrap();
+        let (mut from_original, mut from_prophet) = (0, 0);
+        for _ in 0..200 {
+            let obs: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let ours = pac.act(&obs, false, &mut rng);
+            let a_o = act_one(pac.original(), &obs, false, &mut rng);
+            let a_p = act_one(pac.prophet(), &obs, false, &mut rng);
+            // The summed value of each, computed here from the two sets' own critics.
+            let score = |a: &[f32]| {
+                let x = tch::Tensor::from_slice(&obs).view([1, 4]);
+                let a = tch::Tensor::from_slice(a).view([1, 2]);
+                (pac.original().q_value(&x, &a) + pac.prophet().q_value(&x, &a))
+                    .double_value(&[0, 0])
+            };
+            if score(&a_p) > score(&a_o) {
+                assert_eq!(ours, a_p, "{algo}");
+                from_prophet += 1;
+            } else {
+                assert_eq!(ours, a_o, "{algo}");
+                from_original += 1;
+            }
+        }
+        assert!(from_original > 0 && from_prophet > 0, "{algo}");
+    }
+}
+
+#[test]
+fn deterministic_actions_can_be_either_sets_alone_and_the_checkpoint_holds_both() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let pac = Pac::new(Algo::Td3, 4, 2, &small(), PacSettings::default(), &mut rng).unwrap();
-    let obs = [0.2f32, -0.1, 0.4, 0.3];
-    let ours = pac.act(&obs, false, &mut rng);
-    let original = prophet_policy::algo::learner::act_one(pac.original(), &obs, false, &mut rng);
-    assert_eq!(ours, original);
+    let settings = PacSettings {
+        evaluation: PacEvaluation::Original,
+        ..PacSettings::default()
+    };
+    let mut pac = Pac::new(Algo::Td3, 4, 2, &small(), settings, &mut rng).unwrap();
+    for _ in 0..20 {
+        let obs: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let ours = pac.act(&obs, false, &mut rng);
+        assert_eq!(ours, act_one(pac.original(), &obs, false, &mut rng));
+    }
+    pac.set_evaluation(PacEvaluation::Prophet);
+    for _ in 0..20 {
+        let obs: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let ours = pac.act(&obs, false, &mut rng);
+        assert_eq!(ours, act_one(pac.prophet(), &obs, false, &mut rng));
+    }
     let names: Vec<String> = pac.named_tensors().into_iter().map(|(n, _)| n).collect();
     assert!(names.contains(&"actor.0.weight".to_owned()));
     assert!(names.contains(&"prophet.actor.0.weight".to_owned()));
     assert!(names.contains(&"prophet.critic.1.0.weight".to_owned()));
+}
+
+/// Synthetic demonstrations: 12 episodes of 25 steps on 4-D observations (three random
+/// components and the step's place in the episode, so that the return is a function of the
+/// observation), the expert's action `a = (0.8 s_0, -0.5 s_1 + 0.3 s_2)`, reward -1 per step,
+/// the last step terminated.
+fn demonstrations(rng: &mut ChaCha8Rng) -> Vec<Vec<Transition>> {
+    (0..12)
+        .map(|_| {
+            (0..25)
+                .map(|t| {
+                    let mut obs: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    obs[3] = t as f32 / 12.0 - 1.0;
+                    let action = vec![0.8 * obs[0], -0.5 * obs[1] + 0.3 * obs[2]];
+                    let next_obs: Vec<f32> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    Transition {
+                        obs,
+                        action,
+                        reward: -1.0,
+                        next_obs,
+                        terminated: t == 24,
+                        reached: t == 24,
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_prophet_initialisation_clones_the_demonstrated_actions_and_fits_their_returns() {
+    tch::set_num_threads(1);
+    let learner = LearnerSettings {
+        hidden: vec![64, 64],
+        ..LearnerSettings::default()
+    };
+    let imitation = ImitationSettings {
+        actor_steps: 1_500,
+        critic_steps: 1_500,
+        batch_size: 64,
+    };
+    for algo in Algo::ALL {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let demos = demonstrations(&mut rng);
+        let mut pac = Pac::new(algo, 4, 2, &learner, PacSettings::default(), &mut rng).unwrap();
+        let original_before = tensors(&pac, "actor.");
+        let report = pac
+            .initialise_prophet(&demos, &imitation, &mut rng)
+            .unwrap();
+        assert_eq!(report.transitions, 300);
+        assert!(
+            report.actor_loss_after < 0.05 * report.actor_loss_before,
+            "{algo}: {report:?}"
+        );
+        // The prophet reproduces the expert's actions on the demonstrated states.
+        let mut worst = 0.0f32;
+        for t in demos.iter().flatten() {
+            let a = act_one(pac.prophet(), &t.obs, false, &mut rng);
+            for (x, y) in a.iter().zip(&t.action) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        assert!(worst < 0.15, "{algo}: worst action error {worst}");
+        // Its critic fits the discounted returns, written out: G_t = -(1 - g^(25 - t)) / (1 - g).
+        let gamma = learner.gamma;
+        let mut abs_error = 0.0;
+        for episode in &demos {
+            for (t, tr) in episode.iter().enumerate() {
+                let g = -(1.0 - gamma.powi(25 - t as i32)) / (1.0 - gamma);
+                let x = tch::Tensor::from_slice(&tr.obs).view([1, 4]);
+                let a = tch::Tensor::from_slice(&tr.action).view([1, 2]);
+                abs_error += (pac.prophet().q_value(&x, &a).double_value(&[0, 0]) - g).abs();
+            }
+        }
+        let mean_abs_error = abs_error / 300.0;
+        // The returns range over [-15.4, -1]; a fit within 1.5 on average is far from the
+        // untrained critic (whose outputs are near 0: error about 8).
+        assert!(
+            mean_abs_error < 1.5,
+            "{algo}: mean |Q - G| {mean_abs_error}"
+        );
+        assert!(report.critic_loss_after < 0.1 * report.critic_loss_before);
+        // The original set is left alone.
+        assert_eq!(tensors(&pac, "actor."), original_before, "{algo}");
+    }
+}
+
+#[test]
+fn the_prophet_initialisation_rejects_missing_or_mismatched_demonstrations() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut pac = Pac::new(Algo::Td3, 3, 2, &small(), PacSettings::default(), &mut rng).unwrap();
+    let e = pac
+        .initialise_prophet(&[], &ImitationSettings::default(), &mut rng)
+        .unwrap_err();
+    assert_eq!(e.kind(), "demonstrations");
+    let demos = demonstrations(&mut rng); // 4-D observations, the learner takes 3
+    let e = pac
+        .initialise_prophet(&demos, &ImitationSettings::default(), &mut rng)
+        .unwrap_err();
+    assert_eq!(e.kind(), "demonstrations");
+}
+
+#[test]
+fn an_update_counts_the_policy_updates_of_both_sets() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let settings = PacSettings {
+        prophet_every: 2,
+        ..PacSettings::default()
+    };
+    // DDPG's actor steps on every update: 1 on odd updates, 2 (with the prophet's) on even.
+    let mut pac = Pac::new(Algo::Ddpg, 4, 2, &small(), settings, &mut rng).unwrap();
+    let counts: Vec<u32> = (0..6)
+        .map(|_| {
+            pac.update(&batch(&mut rng, 8, 0.0), &mut rng)
+                .policy_updates
+        })
+        .collect();
+    assert_eq!(counts, [1, 2, 1, 2, 1, 2]);
 }
 
 #[test]

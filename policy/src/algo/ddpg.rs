@@ -119,4 +119,17 @@ impl ActorCritic for Ddpg {
     fn critic_store(&self) -> &VarStore {
         &self.critics.vs
     }
+
+    fn deterministic_action(&self, obs: &Tensor) -> Tensor {
+        self.actor.net.forward(obs)
+    }
+
+    fn actor_optimiser_step(&mut self, loss: &Tensor) {
+        self.actor.step(loss);
+    }
+
+    fn sync_targets(&mut self) {
+        self.actor.soft_update(1.0);
+        self.critics.soft_update(1.0);
+    }
 }

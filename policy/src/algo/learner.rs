@@ -16,6 +16,9 @@ pub struct UpdateStats {
     pub critic_loss: f64,
     /// `None` when the actor did not update on this step (TD3's policy delay).
     pub actor_loss: Option<f64>,
+    /// Actor gradient steps made by this update over every set (0 or 1 for a plain learner;
+    /// PAC adds the prophet's): the "effective policy updates" of the sample utilisation.
+    pub policy_updates: u32,
 }
 
 /// One actor-critic set: an actor, its critics, their targets and optimisers.
@@ -54,6 +57,16 @@ pub trait ActorCritic {
 
     /// The online critics' parameter store (`{j}.{i}.weight`...).
     fn critic_store(&self) -> &VarStore;
+
+    /// The deterministic action `[n, action_dim]` **with** gradient through the actor (for
+    /// behaviour cloning: DDPG and TD3 `mu(s)`, SAC `tanh(m(s))`).
+    fn deterministic_action(&self, obs: &Tensor) -> Tensor;
+
+    /// One step of the actor's optimiser on `loss` (a function of [`Self::deterministic_action`]).
+    fn actor_optimiser_step(&mut self, loss: &Tensor);
+
+    /// Copies the online networks into their targets (after an initialisation outside RL).
+    fn sync_targets(&mut self);
 }
 
 /// What the training loop needs of a learner.
@@ -110,6 +123,7 @@ impl<T: ActorCritic> Learner for T {
         UpdateStats {
             critic_loss,
             actor_loss,
+            policy_updates: u32::from(actor_loss.is_some()),
         }
     }
 
@@ -230,6 +244,15 @@ impl ActorCritic for Plain {
     }
     fn critic_store(&self) -> &VarStore {
         self.0.critic_store()
+    }
+    fn deterministic_action(&self, obs: &Tensor) -> Tensor {
+        self.0.deterministic_action(obs)
+    }
+    fn actor_optimiser_step(&mut self, loss: &Tensor) {
+        self.0.actor_optimiser_step(loss)
+    }
+    fn sync_targets(&mut self) {
+        self.0.sync_targets()
     }
 }
 

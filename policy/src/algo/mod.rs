@@ -14,6 +14,7 @@ pub mod actor;
 pub mod batch;
 pub mod critic;
 pub mod ddpg;
+pub mod imitation;
 pub mod learner;
 pub mod noise;
 pub mod pac;

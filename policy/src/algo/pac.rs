@@ -13,8 +13,12 @@
 //!   for the prophet (see docs/paper-notes.md).
 //! - Delayed prophet updates (eq. 8): the original set updates on every step, the prophet set on
 //!   every `prophet_every`-th (`n_f`; the paper's "0.97" cannot be a step count).
-//! - Deterministic actions (evaluation, the shipped policy) are the original actor's alone: the
-//!   checkpoint's `actor.*` is the original's, the prophet's sits under `prophet.`.
+//! - Deterministic actions (evaluation): eq. 3 over the two deterministic actions `mu_o(s)` and
+//!   `mu_p(s)` (no noise), or one set's alone ([`PacSettings::evaluation`]). The checkpoint's
+//!   `actor.*` is the original's, the prophet's sits under `prophet.` (a caller that deploys one
+//!   MLP chooses which, see `prophet train`).
+//! - The prophet is the "expert strategy": [`Pac::initialise_prophet`] fits it to expert
+//!   demonstrations before RL (behaviour cloning, fitted returns: `imitation.rs`).
 
 use std::cell::Cell;
 
@@ -24,6 +28,7 @@ use tch::Tensor;
 
 use super::batch::BatchTensors;
 use super::critic::CriticTarget;
+use super::imitation::{initialise_from_demonstrations, ImitationReport, ImitationSettings};
 use super::learner::{act_one, build_actor_critic, set_tensors, ActorCritic, Learner, UpdateStats};
 use super::settings::{Algo, LearnerError, LearnerSettings};
 use crate::memory::Batch;
@@ -38,6 +43,21 @@ pub struct PacSettings {
     pub lambda2: f64,
     /// `n_f`: the prophet set updates on every `prophet_every`-th update (at least 1).
     pub prophet_every: u64,
+    /// Where deterministic actions come from (default: eq. 3 over both sets).
+    pub evaluation: PacEvaluation,
+}
+
+/// Where PAC's deterministic (evaluation) actions come from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PacEvaluation {
+    /// Eq. 3 over `mu_o(s)` and `mu_p(s)`.
+    #[default]
+    Selected,
+    /// `mu_o(s)` alone.
+    Original,
+    /// `mu_p(s)` alone.
+    Prophet,
 }
 
 impl Default for PacSettings {
@@ -46,6 +66,7 @@ impl Default for PacSettings {
             lambda1: 1.0,
             lambda2: 1.0,
             prophet_every: 2,
+            evaluation: PacEvaluation::Selected,
         }
     }
 }
@@ -164,6 +185,11 @@ impl Pac {
         self.prophet.as_mut()
     }
 
+    /// Switches where deterministic actions come from (e.g. to evaluate each set alone).
+    pub fn set_evaluation(&mut self, evaluation: PacEvaluation) {
+        self.settings.evaluation = evaluation;
+    }
+
     /// Updates of the prophet set so far (eq. 8's delayed counter).
     pub fn prophet_updates(&self) -> u64 {
         self.prophet_updates
@@ -174,12 +200,34 @@ impl Pac {
         (self.prophet_chosen.get(), self.explored.get())
     }
 
+    /// Fits the prophet set to expert demonstrations (each one demonstration's transitions in
+    /// order) before RL: behaviour cloning for its actor, fitted discounted returns for its
+    /// critics (`imitation.rs`).
+    pub fn initialise_prophet(
+        &mut self,
+        demonstrations: &[Vec<crate::memory::Transition>],
+        settings: &ImitationSettings,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<ImitationReport, LearnerError> {
+        initialise_from_demonstrations(self.prophet.as_mut(), demonstrations, settings, rng)
+    }
+
     /// Eq. 1-3 for one observation: both candidates, each scored by `Q_o + Q_p`.
     pub fn candidates(&self, obs: &[f32], rng: &mut ChaCha8Rng) -> (Vec<f32>, Vec<f32>, f64, f64) {
+        self.candidates_of(obs, true, rng)
+    }
+
+    /// Eq. 1-3 with each set's behaviour policy (`explore`) or deterministic action.
+    fn candidates_of(
+        &self,
+        obs: &[f32],
+        explore: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> (Vec<f32>, Vec<f32>, f64, f64) {
         let x = Tensor::from_slice(obs).view([1, obs.len() as i64]);
         tch::no_grad(|| {
-            let a_o = self.original.act_batch(&x, true, rng);
-            let a_p = self.prophet.act_batch(&x, true, rng);
+            let a_o = self.original.act_batch(&x, explore, rng);
+            let a_p = self.prophet.act_batch(&x, explore, rng);
             let score = |a: &Tensor| {
                 (self.original.q_value(&x, a) + self.prophet.q_value(&x, a)).double_value(&[0, 0])
             };
@@ -209,7 +257,17 @@ impl Learner for Pac {
 
     fn act(&self, obs: &[f32], explore: bool, rng: &mut ChaCha8Rng) -> Vec<f32> {
         if !explore {
-            return act_one(self.original.as_ref(), obs, false, rng);
+            return match self.settings.evaluation {
+                PacEvaluation::Original => act_one(self.original.as_ref(), obs, false, rng),
+                PacEvaluation::Prophet => act_one(self.prophet.as_ref(), obs, false, rng),
+                PacEvaluation::Selected => {
+                    let (a_o, a_p, s_o, s_p) = self.candidates_of(obs, false, rng);
+                    match select(s_o, s_p) {
+                        Chosen::Original => a_o,
+                        Chosen::Prophet => a_p,
+                    }
+                }
+            };
         }
         let (a_o, a_p, s_o, s_p) = self.candidates(obs, rng);
         self.explored.set(self.explored.get() + 1);
@@ -241,6 +299,7 @@ impl Learner for Pac {
             &not_reached,
         );
         let actor_loss = self.original.actor_step(&batch, rng);
+        let mut policy_updates = u32::from(actor_loss.is_some());
         self.updates += 1;
         if self.updates % self.settings.prophet_every == 0 {
             critic_step(
@@ -249,12 +308,15 @@ impl Learner for Pac {
                 terms(&y_p, &y_o),
                 &not_reached,
             );
-            self.prophet.actor_step(&batch, rng);
+            if self.prophet.actor_step(&batch, rng).is_some() {
+                policy_updates += 1;
+            }
             self.prophet_updates += 1;
         }
         UpdateStats {
             critic_loss,
             actor_loss,
+            policy_updates,
         }
     }
 

@@ -137,4 +137,16 @@ impl ActorCritic for Sac {
     fn critic_store(&self) -> &VarStore {
         &self.critics.vs
     }
+
+    fn deterministic_action(&self, obs: &Tensor) -> Tensor {
+        self.actor.mean_action(obs)
+    }
+
+    fn actor_optimiser_step(&mut self, loss: &Tensor) {
+        self.actor.step(loss);
+    }
+
+    fn sync_targets(&mut self) {
+        self.critics.soft_update(1.0);
+    }
 }

@@ -169,6 +169,8 @@ pub enum LearnerError {
         observation_dim: usize,
         action_dim: usize,
     },
+    #[error("demonstrations: {reason}")]
+    Demonstrations { reason: &'static str },
 }
 
 impl LearnerError {
@@ -177,6 +179,7 @@ impl LearnerError {
             LearnerError::UnknownAlgo { .. } => "unknown_algo",
             LearnerError::InvalidSetting { .. } => "invalid_setting",
             LearnerError::ZeroDimension { .. } => "zero_dimension",
+            LearnerError::Demonstrations { .. } => "demonstrations",
         }
     }
 }

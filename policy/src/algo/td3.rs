@@ -122,4 +122,17 @@ impl ActorCritic for Td3 {
     fn critic_store(&self) -> &VarStore {
         &self.critics.vs
     }
+
+    fn deterministic_action(&self, obs: &Tensor) -> Tensor {
+        self.actor.net.forward(obs)
+    }
+
+    fn actor_optimiser_step(&mut self, loss: &Tensor) {
+        self.actor.step(loss);
+    }
+
+    fn sync_targets(&mut self) {
+        self.actor.soft_update(1.0);
+        self.critics.soft_update(1.0);
+    }
 }

@@ -1,6 +1,19 @@
-//! `prophet train --algo ddpg|td3|sac --scenes FAMILY|FILES --steps N --seed S -o DIR`: trains a
-//! policy in the arm environment and writes to DIR the checkpoint (`policy.safetensors`,
-//! `policy.json`), the learning curve (`curve.csv`, `curve.png`) and prints a JSON summary.
+//! `prophet train --algo ddpg|td3|sac [--pac] [--eds] [--cor] --scenes FAMILY|FILES --steps N
+//! --seed S -o DIR`: trains a policy in the arm environment and writes to DIR the checkpoint
+//! (`policy.safetensors`, `policy.json`), the learning curve (`curve.csv`, `curve.png`), the
+//! episode log (`episodes.csv`) and prints a JSON summary (the files' columns are documented in
+//! `prophet_policy::train`).
+//!
+//! The paper's switches: `--pac` (prophet actor-critic; `--lambda2`, `--prophet-every`), `--eds`
+//! (dual memory), `--cor` (COR reward; without it the sparse baseline). With `--pac` or `--eds`
+//! the planner first makes `--demos N` expert demonstrations on the training scenes
+//! (`prophet_planner::demonstrations`); their replays in the training environment seed EDS's
+//! expert memory and initialise PAC's prophet (behaviour cloning and fitted returns).
+//!
+//! With `--pac` the evaluation policy is eq. 3 over both sets' deterministic actions; the
+//! checkpoint's `actor.*` (what the planner runs) is the single actor, original or prophet,
+//! with the higher success on a final evaluation of each alone (on the same held-out episodes),
+//! and the summary says which.
 //!
 //! Training runs on libtorch and needs the `train` feature (`source scripts/libtorch.sh`, then
 //! `cargo build --release -p prophet --features train`); without it the subcommand explains that
@@ -47,6 +60,28 @@ pub struct TrainArgs {
     /// libtorch threads (1 is fastest for these small networks on a shared machine).
     #[arg(long, default_value_t = 1)]
     pub threads: i32,
+    /// PAC: the prophet actor-critic over the base learner.
+    #[arg(long)]
+    pub pac: bool,
+    /// EDS: the dual memory (expert memory from the demonstrations, successful-trajectory
+    /// filter, eq. 9 batches).
+    #[arg(long)]
+    pub eds: bool,
+    /// COR: the paper's compound reward (without it: the sparse baseline).
+    #[arg(long)]
+    pub cor: bool,
+    /// PAC's weight of the prophet auxiliary loss L2 (0: the ablation without it).
+    #[arg(long, default_value_t = 1.0, requires = "pac")]
+    pub lambda2: f64,
+    /// PAC's n_f: the prophet set updates on every N-th update.
+    #[arg(long, default_value_t = 2, requires = "pac")]
+    pub prophet_every: u64,
+    /// Expert demonstrations planned for PAC and EDS (0: none).
+    #[arg(long, default_value_t = 20)]
+    pub demos: usize,
+    /// Generated training scenes of the family (`--scenes FAMILY` only).
+    #[arg(long, default_value_t = 100)]
+    pub training_scenes: usize,
 }
 
 #[cfg(not(feature = "train"))]
@@ -65,14 +100,13 @@ pub use with_libtorch::run;
 #[cfg(feature = "train")]
 mod arm {
     use prophet_policy::env::{Env, EnvConfig, SceneSource};
+    use prophet_policy::reward::RewardSettings;
     use prophet_policy::Environment;
     use prophet_safety::generate::Family;
     use serde_json::Value;
 
     use super::super::common::CliError;
 
-    /// Generated training scenes per family.
-    const TRAINING_SCENES: usize = 100;
     /// Generated held-out scenes per evaluation.
     const EVALUATION_SCENES: usize = 20;
     /// Offset of the held-out scenes' generator seed from the training seed.
@@ -89,7 +123,18 @@ mod arm {
         /// `--scenes FAMILY`: generated scenes of the family from the seed, evaluated on the
         /// family's scenes of another seed (held out). `--scenes FILE...`: the files, evaluated
         /// on the same files with other goal draws (no held-out set exists for given files).
-        pub fn from_args(scenes: &[String], seed: u64) -> Result<ArmEnvironments, CliError> {
+        pub fn from_args(
+            scenes: &[String],
+            seed: u64,
+            training_scenes: usize,
+            reward: RewardSettings,
+        ) -> Result<ArmEnvironments, CliError> {
+            if training_scenes == 0 {
+                return Err(CliError::bad_input(
+                    "bad_training_scenes",
+                    "--training-scenes must be at least 1",
+                ));
+            }
             let family = match scenes {
                 [one] => Family::ALL.into_iter().find(|f| f.name() == one.as_str()),
                 _ => None,
@@ -103,7 +148,7 @@ mod arm {
                         max_clutter: None,
                     };
                     (
-                        generated(seed, TRAINING_SCENES),
+                        generated(seed, training_scenes),
                         generated(seed.wrapping_add(HELD_OUT_SEED_OFFSET), EVALUATION_SCENES),
                     )
                 }
@@ -117,10 +162,12 @@ mod arm {
             let arm = ArmEnvironments {
                 training: EnvConfig {
                     scenes: training,
+                    reward,
                     ..EnvConfig::default()
                 },
                 evaluation: EnvConfig {
                     scenes: evaluation,
+                    reward,
                     ..EnvConfig::default()
                 },
                 seed,
@@ -139,9 +186,19 @@ mod arm {
         }
 
         pub fn training(&self) -> Result<Box<dyn Environment>, CliError> {
-            Env::new(self.training.clone(), self.seed)
+            self.training_env(self.seed)
                 .map(|e| Box::new(e) as Box<dyn Environment>)
+        }
+
+        /// A training environment with its own seed (demonstration replays use one of their own,
+        /// so that the training episodes do not depend on how many demonstrations there are).
+        pub fn training_env(&self, seed: u64) -> Result<Env, CliError> {
+            Env::new(self.training.clone(), seed)
                 .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))
+        }
+
+        pub fn training_config(&self) -> &EnvConfig {
+            &self.training
         }
 
         /// A fresh evaluation environment (every evaluation meets the same episodes).
@@ -165,21 +222,113 @@ mod with_libtorch {
     use std::time::{Duration, Instant};
 
     use indicatif::{ProgressBar, ProgressStyle};
-    use prophet_policy::algo::{build, Algo, ChaCha8Rng, LearnerSettings, SeedableRng};
+    use prophet_planner::demonstrations::{make_demonstrations, DemonstrationSettings};
+    use prophet_policy::algo::imitation::{ImitationReport, ImitationSettings};
+    use prophet_policy::algo::pac::{Pac, PacEvaluation, PacSettings};
+    use prophet_policy::algo::{build, Algo, ChaCha8Rng, Learner, LearnerSettings, SeedableRng};
     use prophet_policy::checkpoint::{learner_arrays, write_checkpoint, PolicyManifest};
-    use prophet_policy::train::{plot_curve, train, write_curve_csv, Progress, TrainSettings};
+    use prophet_policy::eds::{DualMemory, EdsSettings};
+    use prophet_policy::memory::{FifoBank, ReplayMemory, Transition};
+    use prophet_policy::reward::{CorSettings, RewardSettings, SparseSettings};
+    use prophet_policy::train::{
+        evaluate, plot_curve, train_with, write_curve_csv, write_episodes_csv, Evaluation,
+        MethodSettings, Progress, TrainSettings,
+    };
     use serde_json::{json, Value};
 
     use super::super::common::{print_json, CliError};
     use super::TrainArgs;
 
+    /// Seed offset of the environment that replays the demonstrations.
+    const DEMO_REPLAY_SEED_OFFSET: u64 = 7_919;
+
+    fn bad(kind: &str, e: impl std::fmt::Display) -> CliError {
+        CliError::bad_input(kind, e.to_string())
+    }
+
+    fn failed(kind: &str, e: impl std::fmt::Display) -> CliError {
+        CliError::no_answer(kind, e.to_string())
+    }
+
+    /// The method switches of the arguments, validated.
+    fn method(args: &TrainArgs) -> Result<MethodSettings, CliError> {
+        let method = MethodSettings {
+            pac: args.pac.then(|| PacSettings {
+                lambda2: args.lambda2,
+                prophet_every: args.prophet_every,
+                ..PacSettings::default()
+            }),
+            eds: args.eds.then(EdsSettings::default),
+            cor: args.cor,
+            demos: args.demos,
+        };
+        method.validate().map_err(|e| bad(e.kind(), &e))?;
+        Ok(method)
+    }
+
+    /// What the demonstrations gave.
+    struct Expert {
+        /// Transitions of every replay that reached the goal, one list per demonstration.
+        episodes: Vec<Vec<Transition>>,
+        summary: Value,
+    }
+
+    fn demonstrations(
+        arm: &super::arm::ArmEnvironments,
+        count: usize,
+        seed: u64,
+    ) -> Result<Expert, CliError> {
+        let started = Instant::now();
+        let mut settings =
+            DemonstrationSettings::for_env(arm.training_config()).map_err(|e| bad(e.kind(), &e))?;
+        settings.count = count;
+        if let prophet_planner::demonstrations::DemoScenes::Generated { max_scenes, .. } =
+            &mut settings.scenes
+        {
+            // Up to twice as many scenes as demonstrations wanted (some give none), within the
+            // training scenes.
+            let available = match &arm.training_config().scenes {
+                prophet_policy::env::SceneSource::Generated { count, .. } => *count,
+                prophet_policy::env::SceneSource::Files { paths } => paths.len(),
+            };
+            *max_scenes = (2 * count).max(40).min(available);
+        }
+        let made = make_demonstrations(&settings).map_err(|e| failed(e.kind(), &e))?;
+        let mut env = arm.training_env(seed.wrapping_add(DEMO_REPLAY_SEED_OFFSET))?;
+        let replays = made
+            .set
+            .replay_all_in(&mut env)
+            .map_err(|e| failed(e.kind(), &e))?;
+        let reached: Vec<Vec<Transition>> = replays
+            .into_iter()
+            .filter(|r| r.reached())
+            .map(|r| r.transitions)
+            .collect();
+        let transitions: usize = reached.iter().map(Vec::len).sum();
+        tracing::info!(
+            demonstrations = made.set.demonstrations.len(),
+            reached_in_env = reached.len(),
+            transitions,
+            "expert demonstrations"
+        );
+        Ok(Expert {
+            summary: json!({
+                "wanted": count,
+                "scenes_tried": made.attempts.len(),
+                "made": made.set.demonstrations.len(),
+                "reached_in_env": reached.len(),
+                "transitions": transitions,
+                "seconds": round3(started.elapsed()),
+            }),
+            episodes: reached,
+        })
+    }
+
     pub fn run(args: &TrainArgs) -> Result<ExitCode, CliError> {
         let algo: Algo = args
             .algo
             .parse()
-            .map_err(|e: prophet_policy::algo::LearnerError| {
-                CliError::bad_input(e.kind(), e.to_string())
-            })?;
+            .map_err(|e: prophet_policy::algo::LearnerError| bad(e.kind(), &e))?;
         let hidden = args
             .hidden
             .split(',')
@@ -195,6 +344,8 @@ mod with_libtorch {
             hidden,
             ..LearnerSettings::default()
         };
+        learner_settings.validate().map_err(|e| bad(e.kind(), &e))?;
+        let method = method(args)?;
         let train_settings = TrainSettings {
             steps: args.steps,
             warmup_steps: args.warmup,
@@ -203,28 +354,84 @@ mod with_libtorch {
             seed: args.seed,
             ..TrainSettings::default()
         };
-        train_settings
-            .validate()
-            .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
+        train_settings.validate().map_err(|e| bad(e.kind(), &e))?;
         tch::set_num_threads(args.threads.max(1));
+        let variant = method.variant_name(algo.name());
 
-        let arm = super::arm::ArmEnvironments::from_args(&args.scenes, args.seed)?;
+        let reward = if method.cor {
+            RewardSettings::Cor(CorSettings {
+                terminal_discount: learner_settings.gamma,
+                ..CorSettings::default()
+            })
+        } else {
+            RewardSettings::Sparse(SparseSettings::default())
+        };
+        let arm = super::arm::ArmEnvironments::from_args(
+            &args.scenes,
+            args.seed,
+            args.training_scenes,
+            reward,
+        )?;
         let mut env = arm.training()?;
+        let (obs_dim, action_dim) = (env.observation_dim(), env.action_dim());
+        let started = Instant::now();
+
+        let expert = if method.wants_demonstrations() {
+            Some(demonstrations(&arm, method.demos, args.seed)?)
+        } else {
+            None
+        };
+        let expert_episodes: &[Vec<Transition>] = expert.as_ref().map_or(&[], |e| &e.episodes);
+
         let mut init_rng = ChaCha8Rng::seed_from_u64(args.seed);
-        let mut learner = build(
-            algo,
-            env.observation_dim(),
-            env.action_dim(),
-            &learner_settings,
-            &mut init_rng,
-        )
-        .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
+        let mut imitation: Option<ImitationReport> = None;
+        let mut built = match &method.pac {
+            Some(pac_settings) => {
+                let mut p = Pac::new(
+                    algo,
+                    obs_dim,
+                    action_dim,
+                    &learner_settings,
+                    pac_settings.clone(),
+                    &mut init_rng,
+                )
+                .map_err(|e| bad(e.kind(), &e))?;
+                if !expert_episodes.is_empty() {
+                    let report = p
+                        .initialise_prophet(
+                            expert_episodes,
+                            &ImitationSettings::default(),
+                            &mut init_rng,
+                        )
+                        .map_err(|e| failed(e.kind(), &e))?;
+                    tracing::info!(?report, "prophet initialised from the demonstrations");
+                    imitation = Some(report);
+                }
+                Built::Pac(Box::new(p))
+            }
+            None => Built::Plain(
+                build(algo, obs_dim, action_dim, &learner_settings, &mut init_rng)
+                    .map_err(|e| bad(e.kind(), &e))?,
+            ),
+        };
+        let mut memory: Box<dyn ReplayMemory> = match &method.eds {
+            Some(eds) => {
+                let mut dual = DualMemory::new(eds).map_err(|e| bad(e.kind(), &e))?;
+                for episode in expert_episodes {
+                    dual.add_expert(episode).map_err(|e| failed(e.kind(), &e))?;
+                }
+                Box::new(dual)
+            }
+            None => Box::new(
+                FifoBank::new(train_settings.memory_capacity).map_err(|e| bad(e.kind(), &e))?,
+            ),
+        };
         tracing::info!(
-            %algo,
+            %variant,
             steps = args.steps,
             seed = args.seed,
-            observation_dim = env.observation_dim(),
-            action_dim = env.action_dim(),
+            observation_dim = obs_dim,
+            action_dim = action_dim,
             "training"
         );
 
@@ -233,7 +440,6 @@ mod with_libtorch {
             ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")
                 .expect("a valid progress template"),
         );
-        let started = Instant::now();
         let mut last_eval: Option<f64> = None;
         let mut observe = |p: &Progress| {
             if let Some(e) = p.evaluation {
@@ -242,6 +448,7 @@ mod with_libtorch {
                     step = p.step,
                     episodes = p.episodes,
                     eval_success = e.success_rate(),
+                    eval_collided = e.collided,
                     eval_return = e.mean_return,
                     train_success = p.train_success,
                     "evaluation"
@@ -258,16 +465,51 @@ mod with_libtorch {
             }
         };
         let mut make_eval_env = || arm.evaluation();
-        let report = train(
-            learner.as_mut(),
+        let report = train_with(
+            built.learner_mut(),
             env.as_mut(),
             &mut make_eval_env,
             &train_settings,
+            memory.as_mut(),
             &mut observe,
         )
-        .map_err(|e| CliError::no_answer(e.kind(), e.to_string()))?;
+        .map_err(|e| failed(e.kind(), &e))?;
         bar.finish();
         let elapsed = started.elapsed();
+
+        // The checkpoint's single actor: with PAC, the better of the two alone on the same
+        // held-out episodes as the evaluations.
+        let mut deployed = Value::Null;
+        let mut use_prophet = false;
+        if let Built::Pac(p) = &mut built {
+            let mut alone = |evaluation: PacEvaluation| -> Evaluation {
+                p.set_evaluation(evaluation);
+                let mut eval_rng = ChaCha8Rng::seed_from_u64(args.seed);
+                let mut eval_env = arm.evaluation();
+                evaluate(
+                    &**p,
+                    eval_env.as_mut(),
+                    train_settings.eval_episodes,
+                    &mut eval_rng,
+                )
+            };
+            let (original, prophet) = (
+                alone(PacEvaluation::Original),
+                alone(PacEvaluation::Prophet),
+            );
+            p.set_evaluation(PacEvaluation::Selected);
+            use_prophet = prophet.reached > original.reached;
+            deployed = json!({
+                "actor": if use_prophet { "prophet" } else { "original" },
+                "original_alone": evaluation_json(&original),
+                "prophet_alone": evaluation_json(&prophet),
+            });
+        }
+        let learner = built.learner_mut();
+        let mut arrays = learner_arrays(&*learner);
+        if use_prophet {
+            arrays = promote_prophet(arrays);
+        }
 
         let dir = &args.output;
         let manifest = PolicyManifest {
@@ -275,15 +517,15 @@ mod with_libtorch {
             action_dim: learner.action_dim(),
             hidden: learner.hidden().to_vec(),
             env: arm.config_json(),
-            algo: algo.to_string(),
+            algo: variant.clone(),
             seed: args.seed,
             steps: args.steps,
         };
-        write_checkpoint(dir, &learner_arrays(learner.as_ref()), &manifest)
-            .map_err(|e| CliError::no_answer(e.kind(), e.to_string()))?;
-        write_curve_csv(&report.curve, &dir.join("curve.csv"))
-            .map_err(|e| CliError::no_answer(e.kind(), e.to_string()))?;
-        let title = format!("{algo}, seed {}", args.seed);
+        write_checkpoint(dir, &arrays, &manifest).map_err(|e| failed(e.kind(), &e))?;
+        write_curve_csv(&report.curve, &dir.join("curve.csv")).map_err(|e| failed(e.kind(), &e))?;
+        write_episodes_csv(&report.episode_log, &dir.join("episodes.csv"))
+            .map_err(|e| failed(e.kind(), &e))?;
+        let title = format!("{variant}, seed {}", args.seed);
         let plot = match plot_curve(&report.curve, &title, &dir.join("curve.png")) {
             Ok(()) => Value::String(dir.join("curve.png").display().to_string()),
             Err(e) => {
@@ -291,26 +533,110 @@ mod with_libtorch {
                 Value::Null
             }
         };
-        let e = report.final_evaluation;
         Ok(print_json(&json!({
             "algo": algo.to_string(),
+            "variant": variant,
+            "method": {
+                "pac": method.pac.is_some(),
+                "eds": method.eds.is_some(),
+                "cor": method.cor,
+                "lambda2": method.pac.as_ref().map(|p| p.lambda2),
+                "prophet_every": method.pac.as_ref().map(|p| p.prophet_every),
+                "demos": method.demos,
+            },
             "seed": args.seed,
             "steps": args.steps,
             "episodes": report.episodes,
             "updates": report.updates,
+            "policy_updates": report.policy_updates,
+            "policy_updates_per_1000_steps": report.policy_updates_per_1000_steps(args.steps),
+            "steps_to_90": report.steps_to(0.9),
             "seconds": round3(elapsed),
+            "cpu_seconds": cpu_seconds(),
             "steps_per_second": (args.steps as f64 / elapsed.as_secs_f64()).round(),
-            "evaluation": {
-                "episodes": e.episodes,
-                "reached": e.reached,
-                "collided": e.collided,
-                "success_rate": e.success_rate(),
-                "mean_return": e.mean_return,
-            },
+            "demonstrations": expert.as_ref().map(|e| e.summary.clone()),
+            "prophet_initialisation": imitation.map(|r| json!({
+                "transitions": r.transitions,
+                "actor_loss_before": r.actor_loss_before,
+                "actor_loss_after": r.actor_loss_after,
+                "critic_loss_before": r.critic_loss_before,
+                "critic_loss_after": r.critic_loss_after,
+            })),
+            "evaluation": evaluation_json(&report.final_evaluation),
+            "deployed": deployed,
             "checkpoint": dir.join(prophet_policy::checkpoint::WEIGHTS_FILE).display().to_string(),
             "curve_csv": dir.join("curve.csv").display().to_string(),
+            "episodes_csv": dir.join("episodes.csv").display().to_string(),
             "curve_png": plot,
         })))
+    }
+
+    /// The learner: PAC kept as itself (its evaluation source is switched at the end), or a
+    /// plain one.
+    enum Built {
+        Pac(Box<Pac>),
+        Plain(Box<dyn Learner>),
+    }
+
+    impl Built {
+        fn learner_mut(&mut self) -> &mut dyn Learner {
+            match self {
+                Built::Pac(p) => p.as_mut(),
+                Built::Plain(l) => l.as_mut(),
+            }
+        }
+    }
+
+    fn evaluation_json(e: &Evaluation) -> Value {
+        json!({
+            "episodes": e.episodes,
+            "reached": e.reached,
+            "collided": e.collided,
+            "success_rate": e.success_rate(),
+            "mean_return": e.mean_return,
+            "mean_length": e.mean_length,
+        })
+    }
+
+    /// The checkpoint arrays with the prophet's actor as `actor.*` (the original's moves to
+    /// `original.actor.*`).
+    fn promote_prophet(
+        arrays: Vec<prophet_policy::checkpoint::NamedArray>,
+    ) -> Vec<prophet_policy::checkpoint::NamedArray> {
+        arrays
+            .into_iter()
+            .map(|mut a| {
+                if let Some(rest) = a.name.strip_prefix("prophet.actor.") {
+                    a.name = format!("actor.{rest}");
+                } else if a.name.starts_with("actor.") {
+                    a.name = format!("original.{}", a.name);
+                }
+                a
+            })
+            .collect()
+    }
+
+    /// CPU time of this process so far (s): the sum over its threads of the time they ran
+    /// (`/proc/self/task/*/schedstat`, nanoseconds); `null` where that is not readable.
+    fn cpu_seconds() -> Value {
+        let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+            return Value::Null;
+        };
+        let mut ns: u64 = 0;
+        for task in tasks.flatten() {
+            let Ok(text) = std::fs::read_to_string(task.path().join("schedstat")) else {
+                return Value::Null;
+            };
+            match text
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+            {
+                Some(v) => ns += v,
+                None => return Value::Null,
+            }
+        }
+        json!((ns as f64 / 1e6).round() / 1e3)
     }
 
     fn round3(d: Duration) -> f64 {
