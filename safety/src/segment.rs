@@ -50,9 +50,13 @@
 //! `tolerance`, and exact otherwise up to the bound and the narrow phase's accuracy (about
 //! 1e-9 m), not up to a sampling resolution.
 //!
-//! `t_end` of the unsafe interval is found by sampling forward from `t_start` at
-//! `interval_resolution` (a report for people and repair, not part of the certificate); samples
-//! that the motion bound proves still too close are skipped without a query, with the same result.
+//! `t_end` of the unsafe interval (a report for people, not part of the certificate) is a
+//! sampled `t` where the configuration is valid again with the sample before it (at
+//! `interval_resolution`) invalid: found by galloping forward from `t_start` (steps of ten times
+//! `interval_resolution`, doubling), then refining the last step at ten times and at one time
+//! `interval_resolution`; samples that the motion bound proves still too close are skipped
+//! without a query, with the same result. A valid window shorter than a step may be stepped
+//! over, so the reported interval can be larger than the first unsafe interval, never shorter.
 
 use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
@@ -64,6 +68,10 @@ use prophet_ik::Motion;
 /// the rest of the segment advances on that bound without a narrow-phase query.
 const BOUND_STEP_FRACTION: f64 = 0.25;
 
+/// The end of an unsafe interval is first searched at this many times `interval_resolution`
+/// (see `unsafe_end`).
+const COARSE: f64 = 10.0;
+
 /// Settings of the certified segment check.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentSettings {
@@ -71,7 +79,8 @@ pub struct SegmentSettings {
     pub tolerance: f64,
     /// Advancement steps before giving up and reporting unsafe (default 100,000).
     pub max_steps: usize,
-    /// Sampling step in `t` used to find the end of an unsafe interval (default 1e-3).
+    /// Sampling resolution in `t` of the end of an unsafe interval (default 1e-3; searched first
+    /// with larger steps, see the module doc).
     pub interval_resolution: f64,
 }
 
@@ -443,11 +452,13 @@ impl CollisionWorld {
         s.q = q;
     }
 
-    /// First sampled `t > t0` (samples `t0 + n * interval_resolution`, and 1) where the
-    /// configuration is valid again (1 if none). Samples that the motion bound proves invalid
-    /// are skipped without a query: a pair at unsigned distance `d < margin` at `t` stays
-    /// closer than `margin` while its reach `D(tau) < margin - d` (distances change by at most
-    /// how far the points move), so the result is the same as testing every sample.
+    /// The end of the unsafe interval that starts at `t0`: a sampled `t > t0` where the
+    /// configuration is valid again, the sample before it (at `interval_resolution`) being
+    /// invalid; 1 if no sample is valid. Samples gallop forward from `t0` with steps of
+    /// `COARSE * interval_resolution` doubling after each invalid sample, up to the first valid
+    /// one; the last galloping step is then sampled at `COARSE * interval_resolution`, and the
+    /// last of those steps at `interval_resolution`. A valid window shorter than a step can be
+    /// stepped over (the reported interval then covers it: larger, never shorter).
     fn unsafe_end(
         &self,
         s: &mut Scratch,
@@ -457,11 +468,58 @@ impl CollisionWorld {
         margin: f64,
         settings: &SegmentSettings,
     ) -> f64 {
-        let mut t = t0;
-        let mut invalid_before = t0;
+        let fine = settings.interval_resolution;
+        let coarse = (fine * COARSE).min(1.0);
+        if coarse <= fine {
+            return self
+                .first_valid(s, qa, qb, t0, 1.0, fine, false, margin)
+                .map_or(1.0, |(_, t)| t);
+        }
+        let Some((lo, hi)) = self.first_valid(s, qa, qb, t0, 1.0, coarse, true, margin) else {
+            return 1.0;
+        };
+        let (lo, hi) = if hi - lo > coarse {
+            self.first_valid(s, qa, qb, lo, hi, coarse, false, margin)
+                .unwrap_or((lo, hi))
+        } else {
+            (lo, hi)
+        };
+        self.first_valid(s, qa, qb, lo, hi, fine, false, margin)
+            .map_or(hi, |(_, t)| t)
+    }
+
+    /// The first sample `t` in `(from, to]` where the configuration is valid, with the sample
+    /// before it (`from` for the first), `None` if none is. Samples are `step` apart (the step
+    /// doubles after each sample when `grow`), and `to` is always the last. Samples that the
+    /// motion bound proves invalid are skipped without a query: a pair at signed distance
+    /// `d < margin` at `t` (`d` from above: see below) stays closer than `margin` while its
+    /// reach `D(tau) < margin - d` (signed distances change by at most how far the points
+    /// move), so the result is the same as testing every sample.
+    #[allow(clippy::too_many_arguments)]
+    fn first_valid(
+        &self,
+        s: &mut Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        from: f64,
+        to: f64,
+        step: f64,
+        grow: bool,
+        margin: f64,
+    ) -> Option<(f64, f64)> {
+        let mut step = step;
+        let mut before = from;
+        let mut t = from;
+        let mut invalid_before = from;
         let mut prev: Option<Violation> = None;
-        while t < 1.0 {
-            t = (t + settings.interval_resolution).min(1.0);
+        while t < to {
+            if t > from {
+                before = t;
+                if grow {
+                    step *= 2.0;
+                }
+            }
+            t = (t + step).min(to);
             if t < invalid_before {
                 continue;
             }
@@ -487,7 +545,7 @@ impl CollisionWorld {
                     .map(|hit| Violation { hit, ..v })
             });
             let Some(v) = again.or_else(|| self.first_violation(s, margin)) else {
-                return t;
+                return Some((before, t));
             };
             prev = Some(v);
             // A body inside a non-convex mesh has a negative distance that is not the gap to
@@ -501,11 +559,22 @@ impl CollisionWorld {
                 self.body_speed(s, bi, qa, qb);
             }
             let (a, b, a_s) = self.pair_speed(s, v.body, v.other_body);
-            let gap = margin - v.hit.dist.max(0.0);
+            // An upper bound of the signed distance keeps the pair closer than the margin: the
+            // distance between the two witness points (points of the two bodies) when apart,
+            // EPA's depth along the normal when penetrating (EPA's polytope lies inside the
+            // configuration-space obstacle, so its depth is at most the true one).
+            let along = (v.hit.pb - v.hit.pa).dot(v.hit.n);
+            let upper = if along > 0.0 {
+                (v.hit.pb - v.hit.pa).length()
+            } else {
+                along
+            }
+            .max(v.hit.dist);
+            let gap = margin - upper;
             if gap > 0.0 {
                 invalid_before = t + step_for(a, b, a_s, gap);
             }
         }
-        1.0
+        None
     }
 }

@@ -268,3 +268,47 @@ fn a_segment_with_clear_ends_through_an_obstacle_is_unsafe() {
         .unwrap();
     assert!(far.segment_is_safe(&qa, &qb, 0.01).is_safe());
 }
+
+#[test]
+fn an_unsafe_interval_ends_at_a_valid_configuration_right_after_an_invalid_one() {
+    // The end of the interval is searched with galloping steps and refined to the 1e-3
+    // resolution: t_end is valid (or 1), and within 1e-3 before it a configuration is invalid.
+    let world = random_world("seg_end", 77, 40, 0.3);
+    let mut rng = ChaCha8Rng::seed_from_u64(78);
+    let (mut ended, mut checked) = (0, 0);
+    while checked < 300 {
+        let qa = random_q(&mut rng, &world);
+        let dir: Vec<f64> = (0..qa.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let m = dir.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let qb: Vec<f64> = qa.iter().zip(&dir).map(|(a, d)| a + d / m * 0.4).collect();
+        let margin = 0.01;
+        let SegmentCheck::Unsafe { t_start, t_end, .. } = world.segment_is_safe(&qa, &qb, margin)
+        else {
+            continue;
+        };
+        checked += 1;
+        let at =
+            |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
+        assert!(t_start < t_end && t_end <= 1.0, "{t_start} {t_end}");
+        if t_end == 1.0 {
+            continue;
+        }
+        ended += 1;
+        assert!(
+            world.is_valid(&at(t_end), margin),
+            "t_end {t_end} is not valid"
+        );
+        let invalid_before = (1..=100).any(|k| {
+            let t = t_end - 1e-3 * k as f64 / 100.0;
+            t >= t_start && !world.is_valid(&at(t), margin)
+        });
+        assert!(
+            invalid_before,
+            "no invalid configuration within 1e-3 before t_end {t_end}"
+        );
+    }
+    assert!(
+        ended >= 20,
+        "{ended} of {checked} unsafe intervals end before 1"
+    );
+}
