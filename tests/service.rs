@@ -602,3 +602,46 @@ fn sigterm_stops_the_server_gracefully_with_its_final_counts() {
     assert_eq!(v["stats"]["solved"], 20);
     assert_eq!(v["stats"]["requests"], 21);
 }
+
+#[test]
+fn a_trivial_request_comes_back_as_the_certified_one_point_trajectory_at_the_start() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let svc = service("trivial");
+    let _server = Server::start(&svc);
+    let mut c = client(&svc, Duration::from_secs(20));
+    let certifier = Certifier::new();
+    // The goal is the start (the planner's fast path), then a goal elsewhere (the full
+    // pipeline), then the trivial one again: each answered for its own id, certified.
+    for (id, goal) in [
+        (1u64, START.to_vec()),
+        (2, near_start(0)),
+        (3, START.to_vec()),
+    ] {
+        let mut r = Request::plan(id, SCENE);
+        r.push_goal(Goal::joints(&goal).unwrap());
+        let t = c.plan(&r).unwrap();
+        assert_eq!(t.id, id);
+        let text = t.to_json().to_string();
+        certifier.certify(&text);
+        assert_eq!(prophet_check(&text, &format!("trivial{id}")), 0);
+        let last = &t.points.last().unwrap().positions;
+        assert!(last.iter().zip(&goal).all(|(a, b)| (a - b).abs() < 1e-9));
+        if goal == START {
+            assert_eq!(t.points.len(), 1);
+            assert_eq!(t.points[0].positions, START.to_vec());
+            assert!(t.points[0].velocities.iter().all(|v| *v == 0.0));
+            assert_eq!(t.duration, 0.0);
+            assert_eq!(t.goal_index, 0);
+            assert_eq!(t.source, "optimizer");
+            // The exact clearance of the start, independently.
+            let d = certifier.world.clearance(&START).distance;
+            assert!(
+                (t.min_clearance - d).abs() < 1e-12,
+                "{} vs {d}",
+                t.min_clearance
+            );
+        } else {
+            assert!(t.points.len() > 1);
+        }
+    }
+}

@@ -31,6 +31,15 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64, f64) {
     (at(0.5), at(0.99), v[v.len() - 1])
 }
 
+/// The 1-minute load average (`/proc/loadavg`), printed beside every row: wall-clock
+/// percentiles mean little without it.
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
+}
+
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6
 }
@@ -83,7 +92,7 @@ fn main() {
         };
         let mut c = Client::connect(settings.clone()).unwrap();
         c.stats(0).expect("server up");
-        println!("## {workers} worker(s)");
+        println!("## {workers} worker(s), load average {}", load());
         if workers == 2 {
             // 1. Round trip of a request that plans nothing.
             for i in 0..1000 {
@@ -120,7 +129,7 @@ fn main() {
             let (sp50, _, _) = percentiles(server_plan);
             let (o50, o99, _) = percentiles(overhead);
             let (x50, x99, _) = percentiles(transport);
-            println!("trivial plan round trip: p50 {p50:.1} us, p99 {p99:.1} us, max {max:.0} us; planner inside the server p50 {sp50:.1} us; round trip minus planner p50 {o50:.1} us, p99 {o99:.1} us; round trip minus in-server time (transport and polling) p50 {x50:.1} us, p99 {x99:.1} us");
+            println!("trivial plan round trip: p50 {p50:.1} us, p99 {p99:.1} us, max {max:.0} us (targets p50 <= 10 us, p99 <= 50 us); planner inside the server p50 {sp50:.1} us; round trip minus planner p50 {o50:.1} us, p99 {o99:.1} us; round trip minus in-server time (transport and polling) p50 {x50:.1} us, p99 {x99:.1} us; load average {}", load());
 
             // 3. IPC vs in-process planning of the same near-start joint goals.
             let world = CollisionWorld::from_scene(&scene).unwrap();
@@ -130,6 +139,8 @@ fn main() {
             let mut inproc = Vec::new();
             let mut ipc = Vec::new();
             let mut in_server = Vec::new();
+            let mut server_overhead = Vec::new();
+            let mut transport = Vec::new();
             for k in 0..m {
                 let goal = [SceneGoal {
                     target: GoalTarget::Joints(near_start(&start, k)),
@@ -146,15 +157,44 @@ fn main() {
                 r.push_goal(Goal::joints(&near_start(&start, k)).unwrap());
                 let t = Instant::now();
                 let answer = c.plan(&r).unwrap();
-                ipc.push(us(t.elapsed()));
+                let rt = us(t.elapsed());
+                ipc.push(rt);
                 in_server.push(answer.timings.total_us);
+                server_overhead.push(answer.timings.server_us - answer.timings.total_us);
+                transport.push(rt - answer.timings.server_us);
             }
+            // The same requests from a client that busy-spins for its first 200 us of
+            // waiting instead of yielding (BackoffSettings::hot), interleaved with the default.
+            let mut hot_client = Client::connect(ClientSettings {
+                backoff: prophet_ipc::backoff::BackoffSettings {
+                    hot: Duration::from_micros(200),
+                    ..settings.backoff
+                },
+                ..settings.clone()
+            })
+            .unwrap();
+            let (mut cold, mut hot) = (Vec::new(), Vec::new());
+            for k in 0..m {
+                let mut r = Request::plan(k, SCENE);
+                r.push_goal(Goal::joints(&near_start(&start, k)).unwrap());
+                for (client, out) in [(&mut c, &mut cold), (&mut hot_client, &mut hot)] {
+                    let t = Instant::now();
+                    let answer = client.plan(&r).unwrap();
+                    out.push(us(t.elapsed()) - answer.timings.total_us);
+                }
+            }
+            let (h50, h99, _) = percentiles(hot);
+            let (y50, y99, _) = percentiles(cold);
+            println!("near-start round trip minus the planner, yield-spinning client p50 {y50:.1} us, p99 {y99:.1} us; busy-spinning client (200 us) p50 {h50:.1} us, p99 {h99:.1} us; load average {}", load());
+            drop(hot_client);
             let (i50, i99, _) = percentiles(inproc);
             let (c50, c99, _) = percentiles(ipc.clone());
             let added: Vec<f64> = ipc.iter().zip(&in_server).map(|(a, b)| a - b).collect();
             let (s50, _, _) = percentiles(in_server);
             let (a50, a99, _) = percentiles(added);
-            println!("near-start joint goal: in-process p50 {i50:.1} us, p99 {i99:.1} us; over IPC p50 {c50:.1} us, p99 {c99:.1} us; IPC adds {:.1} us at p50; the planner's own time inside the server p50 {s50:.1} us; round trip minus that, p50 {a50:.1} us, p99 {a99:.1} us", c50 - i50);
+            let (v50, v99, _) = percentiles(server_overhead);
+            let (t50, t99, _) = percentiles(transport);
+            println!("near-start joint goal: in-process p50 {i50:.1} us, p99 {i99:.1} us; over IPC p50 {c50:.1} us, p99 {c99:.1} us; IPC adds {:.1} us at p50 (target <= 10 us); the planner's own time inside the server p50 {s50:.1} us; round trip minus that, p50 {a50:.1} us, p99 {a99:.1} us (in the server around the planner p50 {v50:.1} us, p99 {v99:.1} us; after the server's first send: transport, polling, the client's reassembly, p50 {t50:.1} us, p99 {t99:.1} us); load average {}", c50 - i50, load());
         }
         // 4. Throughput: 4 client threads, each its own client port, near-start goals.
         let per = if test_mode { 50 } else { n / 4 };

@@ -8,7 +8,11 @@ use std::time::{Duration, Instant};
 /// Settings of a [`Backoff`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BackoffSettings {
-    /// Yield-spin this long after the last activity (default 500 us).
+    /// Busy-spin this long after the last activity without giving the core away (default 0:
+    /// on a shared machine a waiter that never yields takes the core from the very process
+    /// it waits for).
+    pub hot: Duration,
+    /// Then yield-spin until this long after the last activity (default 500 us).
     pub spin: Duration,
     /// Then sleep `first_sleep`, doubling up to `max_sleep` (defaults 20 us, 1 ms).
     pub first_sleep: Duration,
@@ -18,6 +22,7 @@ pub struct BackoffSettings {
 impl Default for BackoffSettings {
     fn default() -> Self {
         BackoffSettings {
+            hot: Duration::ZERO,
             spin: Duration::from_micros(500),
             first_sleep: Duration::from_micros(20),
             max_sleep: Duration::from_millis(1),
@@ -27,6 +32,9 @@ impl Default for BackoffSettings {
 
 impl BackoffSettings {
     pub fn validate(&self) -> Result<(), String> {
+        if self.hot > self.spin {
+            return Err("backoff: hot must be at most spin".into());
+        }
         if self.first_sleep.is_zero() || self.first_sleep > self.max_sleep {
             return Err("backoff: first_sleep must be positive and at most max_sleep".into());
         }
@@ -60,7 +68,10 @@ impl Backoff {
     /// Waits one step.
     pub fn wait(&mut self) {
         let since = *self.idle_since.get_or_insert_with(Instant::now);
-        if since.elapsed() < self.settings.spin {
+        let idle = since.elapsed();
+        if idle < self.settings.hot {
+            std::hint::spin_loop();
+        } else if idle < self.settings.spin {
             std::thread::yield_now();
         } else {
             std::thread::sleep(self.sleep);

@@ -43,6 +43,7 @@ impl Default for ClientSettings {
             // Plans take 50 us to a few ms: spin through the common case, then poll every
             // 200 us at most, so that a long plan is not overslept by much.
             backoff: BackoffSettings {
+                hot: Duration::ZERO,
                 spin: Duration::from_micros(500),
                 first_sleep: Duration::from_micros(20),
                 max_sleep: Duration::from_micros(200),
@@ -383,7 +384,8 @@ fn protocol(id: u64, message: impl Into<String>) -> ClientError {
 struct Assembly {
     reply: Reply,
     chunk_count: usize,
-    seen: Vec<bool>,
+    /// Bit `i`: chunk `i` arrived (at most [`MAX_CHUNKS`] = 16 chunks).
+    seen: u32,
     received: usize,
     points_received: usize,
 }
@@ -415,7 +417,7 @@ impl Assembly {
                 points: vec![TrajectoryPoint::ZERO; r.point_count as usize],
             },
             chunk_count: r.chunk_count as usize,
-            seen: vec![false; r.chunk_count as usize],
+            seen: 0,
             received: 0,
             points_received: 0,
         };
@@ -433,7 +435,7 @@ impl Assembly {
         );
         if r.chunk_count as usize != self.chunk_count
             || r.point_count as usize != self.reply.points.len()
-            || self.seen[index]
+            || self.seen & (1 << index) != 0
             || first + n > self.reply.points.len()
         {
             return Err(protocol(
@@ -441,7 +443,7 @@ impl Assembly {
                 format!("inconsistent chunk {index} of {}", self.chunk_count),
             ));
         }
-        self.seen[index] = true;
+        self.seen |= 1 << index;
         self.received += 1;
         self.points_received += n;
         self.reply.points[first..first + n].copy_from_slice(&r.points[..n]);

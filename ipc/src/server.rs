@@ -14,7 +14,6 @@
 //!   planners (the default one builds `Planner::new`; a policy factory adds
 //!   `with_first_source(policy)`).
 
-use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -32,10 +31,10 @@ use tracing::{debug, info, warn};
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::decode::{check_joint_counts, decode, Decoded, RequestError};
 use crate::messages::{
-    fixed_str, Request, RequestKind, Response, Stats, Status, Timings, TrajectoryPoint, MAX_DOF,
-    MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+    fixed_str, Request, RequestKind, Response, Stats, Status, Timings, KIND_LEN, MAX_DOF,
+    MAX_POINTS, NAME_LEN, POINTS_PER_CHUNK, SOURCE_LEN,
 };
-use crate::scenes::{SceneRegistry, SceneSnapshot};
+use crate::scenes::SceneRegistry;
 use crate::service::{open_or_create, ServiceError, DEFAULT_SERVICE};
 use crate::stats::ServerStats;
 
@@ -246,7 +245,8 @@ fn serve_with(
                 stats: stats.clone(),
                 stop: stop.clone(),
                 settings: settings.clone(),
-                planners: HashMap::new(),
+                planners: Vec::new(),
+                blank: Box::default(),
             };
             std::thread::Builder::new()
                 .name(format!("prophet-worker-{i}"))
@@ -303,7 +303,8 @@ enum Answer {
     Updated,
     Stats(Stats),
     Planned {
-        snapshot: Arc<SceneSnapshot>,
+        /// Index into the worker's planner cache (for the response template).
+        planner: usize,
         result: Box<PlanResult>,
     },
     Internal(String),
@@ -319,6 +320,14 @@ struct PlannerKey {
 /// Bound of each worker's planner cache (cleared when full).
 const MAX_CACHED_PLANNERS: usize = 64;
 
+/// A cached planner, and the response every chunk of its answers starts from (version, `dof`
+/// and the joint names filled in once, everything else as [`Response::default`]).
+struct Cached {
+    key: PlannerKey,
+    planner: Planner,
+    template: Box<Response>,
+}
+
 struct Worker {
     server: Arc<PlanServer>,
     registry: Arc<SceneRegistry>,
@@ -326,7 +335,11 @@ struct Worker {
     stats: Arc<ServerStats>,
     stop: Arc<AtomicBool>,
     settings: ServerSettings,
-    planners: HashMap<PlannerKey, Planner>,
+    /// Searched in order (a server usually has one entry per scene): no key is built, hashed
+    /// or allocated per request.
+    planners: Vec<Cached>,
+    /// The response answers without a trajectory start from.
+    blank: Box<Response>,
 }
 
 impl Worker {
@@ -371,7 +384,11 @@ impl Worker {
                 Answer::Internal(msg)
             }
         };
-        let status = send(&active, id, kind, &answer, t0);
+        let template = match &answer {
+            Answer::Planned { planner, .. } => &self.planners[*planner].template,
+            _ => &self.blank,
+        };
+        let status = send(&active, id, kind, &answer, template, t0);
         let latency = t0.elapsed();
         self.stats.record(
             status,
@@ -420,30 +437,47 @@ impl Worker {
             self.registry.apply(&d.scene, &d.updates)?
         };
         check_joint_counts(d, snapshot.world.dof())?;
-        let key = PlannerKey {
-            scene: d.scene.clone(),
-            time_limit: d.time_limit.unwrap_or(self.settings.planner.time_limit),
-            seed: d.seed,
-        };
-        if !self.planners.contains_key(&key) {
-            if self.planners.len() >= MAX_CACHED_PLANNERS {
-                self.planners.clear();
+        let time_limit = d.time_limit.unwrap_or(self.settings.planner.time_limit);
+        let found = self.planners.iter().position(|c| {
+            c.key.scene == d.scene && c.key.time_limit == time_limit && c.key.seed == d.seed
+        });
+        let index = match found {
+            Some(i) => i,
+            None => {
+                if self.planners.len() >= MAX_CACHED_PLANNERS {
+                    self.planners.clear();
+                }
+                let settings = PlannerSettings {
+                    time_limit,
+                    seed: d.seed,
+                    ..self.settings.planner.clone()
+                };
+                let chain = snapshot.world.chain();
+                let planner =
+                    self.factory
+                        .planner(chain, settings)
+                        .map_err(|e| RequestError::BadValue {
+                            field: "time_limit".into(),
+                            message: e.to_string(),
+                        })?;
+                let mut template = Box::<Response>::default();
+                template.dof = chain.dof().min(MAX_DOF) as u32;
+                for (k, name) in chain.joint_names().iter().take(MAX_DOF).enumerate() {
+                    template.joint_names[k] = fixed_str(name);
+                }
+                self.planners.push(Cached {
+                    key: PlannerKey {
+                        scene: d.scene.clone(),
+                        time_limit,
+                        seed: d.seed,
+                    },
+                    planner,
+                    template,
+                });
+                self.planners.len() - 1
             }
-            let settings = PlannerSettings {
-                time_limit: key.time_limit,
-                seed: key.seed,
-                ..self.settings.planner.clone()
-            };
-            let planner = self
-                .factory
-                .planner(snapshot.world.chain(), settings)
-                .map_err(|e| RequestError::BadValue {
-                    field: "time_limit".into(),
-                    message: e.to_string(),
-                })?;
-            self.planners.insert(key.clone(), planner);
-        }
-        let planner = &self.planners[&key];
+        };
+        let planner = &self.planners[index].planner;
         let start = d.start.as_deref().unwrap_or(&snapshot.scene.start);
         let margin = d.clearance.unwrap_or(snapshot.scene.clearance);
         let result = planner
@@ -453,7 +487,7 @@ impl Worker {
                 message: e.to_string(),
             })?;
         Ok(Answer::Planned {
-            snapshot,
+            planner: index,
             result: Box::new(result),
         })
     }
@@ -518,31 +552,46 @@ fn outcome(answer: &Answer) -> (Status, String) {
     }
 }
 
-/// Streams the answer; returns its status.
-fn send(active: &Active, id: u64, kind: u32, answer: &Answer, t0: Instant) -> Status {
+/// Streams the answer; returns its status. Every chunk is written into its loaned
+/// shared-memory sample: first a copy of `template` (the whole struct has to be initialised and
+/// the crate denies `unsafe`, so one copy of it is the floor), then the header fields and this
+/// chunk's points in place.
+fn send(
+    active: &Active,
+    id: u64,
+    kind: u32,
+    answer: &Answer,
+    template: &Response,
+    t0: Instant,
+) -> Status {
     let (status, detail) = outcome(answer);
+    let error_kind: [u8; KIND_LEN] = fixed_str(if status == Status::Ok {
+        ""
+    } else {
+        status.kind()
+    });
     let fill_header = |r: &mut Response| {
-        r.version = PROTOCOL_VERSION;
         r.status = status as u32;
         r.id = id;
         r.kind = kind;
-        r.error_kind = fixed_str(if status == Status::Ok {
-            ""
-        } else {
-            status.kind()
-        });
-        r.detail = fixed_str(&detail);
+        r.error_kind = error_kind;
+        if !detail.is_empty() {
+            r.detail = fixed_str(&detail);
+        }
     };
     let solved = match answer {
-        Answer::Planned { snapshot, result } if status == Status::Ok => Some((snapshot, result)),
+        Answer::Planned { result, .. } if status == Status::Ok => Some(result),
         _ => None,
     };
-    let Some((snapshot, result)) = solved else {
-        let Ok(mut r) = active.loan() else {
+    let Some(result) = solved else {
+        let Ok(r) = active.loan_uninit() else {
             debug!(id, "client gone before the answer");
             return status;
         };
+        let mut r = r.write_payload(*template);
         fill_header(&mut r);
+        r.dof = 0;
+        r.joint_names = [[0; NAME_LEN]; MAX_DOF];
         if let Answer::Stats(s) = answer {
             r.stats = *s;
         }
@@ -559,36 +608,33 @@ fn send(active: &Active, id: u64, kind: u32, answer: &Answer, t0: Instant) -> St
         .trajectory
         .as_ref()
         .expect("solved plans carry a trajectory");
-    let chain = snapshot.world.chain();
-    let dof = chain.dof().min(MAX_DOF);
+    let dof = (template.dof as usize).min(MAX_DOF);
     let n = traj.points.len();
     let chunks = n.div_ceil(POINTS_PER_CHUNK).max(1);
+    let source: [u8; SOURCE_LEN] = fixed_str(result.source.as_deref().unwrap_or(""));
     let mut tm = timings(result, t0);
     for c in 0..chunks {
-        let Ok(mut r) = active.loan() else {
+        let Ok(r) = active.loan_uninit() else {
             debug!(id, chunk = c, "client gone during the answer");
             return status;
         };
+        let mut r = r.write_payload(*template);
         fill_header(&mut r);
         r.chunk_index = c as u16;
         r.chunk_count = chunks as u16;
         r.point_count = n as u32;
         r.first_point = (c * POINTS_PER_CHUNK) as u32;
-        r.dof = dof as u32;
         r.goal_index = result.goal_index.map_or(-1, |g| g as i32);
         r.candidates = result.candidates as u32;
         r.waypoints = result.path.as_ref().map_or(0, Vec::len) as u32;
         r.min_clearance = result.min_clearance.unwrap_or(f64::NAN);
         r.duration = traj.duration();
-        r.source = fixed_str(result.source.as_deref().unwrap_or(""));
-        for (k, name) in chain.joint_names().iter().take(MAX_DOF).enumerate() {
-            r.joint_names[k] = fixed_str(name);
-        }
+        r.source = source;
         let points =
             &traj.points[(c * POINTS_PER_CHUNK).min(n)..((c + 1) * POINTS_PER_CHUNK).min(n)];
         r.chunk_points = points.len() as u32;
+        // The template's points are zero: only the used joints of the used points are written.
         for (dst, p) in r.points.iter_mut().zip(points) {
-            *dst = TrajectoryPoint::ZERO;
             dst.positions[..dof].copy_from_slice(&p.positions[..dof]);
             dst.velocities[..dof].copy_from_slice(&p.velocities[..dof]);
             dst.accelerations[..dof].copy_from_slice(&p.accelerations[..dof]);
