@@ -359,6 +359,9 @@ mod with_training {
         episodes: u64,
         updates: u64,
         seconds: f64,
+        /// CPU time of the training process (its summary's `cpu_seconds`), less sensitive
+        /// than `seconds` to the other jobs of a shared machine.
+        cpu_seconds: Option<f64>,
         final_eval_success: f64,
         /// Training episodes in order: reached the goal?
         successes: Vec<bool>,
@@ -671,6 +674,7 @@ mod with_training {
                 .unwrap_or(successes.len() as u64),
             updates: summary["updates"].as_u64().unwrap_or(0),
             seconds: number("seconds"),
+            cpu_seconds: summary["cpu_seconds"].as_f64(),
             final_eval_success: summary["evaluation"]["success_rate"]
                 .as_f64()
                 .unwrap_or(f64::NAN),
@@ -899,7 +903,8 @@ mod with_training {
             "Success is the share of **training** episodes (exploring actions) that reached the \
              goal without collision, in the episode ranges {} (mean over seeds{}). A range the \
              run ended inside is over the episodes it had (the count is given); \"–\" means the \
-             run ended before the range.{} Training time is the run's wall-clock time (the \
+             run ended before the range.{} Training time is the run's wall-clock time, and its \
+             CPU time beside it (the machine is shared: wall time depends on the load; the \
              paper's unit is garbled, \"framing time (from)\"; its values are given as \
              printed).\n",
             labels.join(", "),
@@ -917,18 +922,18 @@ mod with_training {
         }
         let _ = writeln!(
             md,
-            " ours episodes | ours final eval | ours time (min) | paper time |"
+            " ours episodes | ours final eval | ours time (min) | ours CPU (min) | paper time |"
         );
         let _ = writeln!(
             md,
-            "|---|{}---|---|---|---|",
+            "|---|{}---|---|---|---|---|",
             "---|---|".repeat(labels.len())
         );
         let mut csv = String::from("variant,algo,seeds");
         for l in &labels {
             let _ = write!(csv, ",success_{l}_mean,success_{l}_std,episodes_{l}");
         }
-        csv.push_str(",episodes_mean,final_eval_mean,minutes_mean,minutes_std,paper_1_500,paper_501_1000,paper_1001_2000,paper_time\n");
+        csv.push_str(",episodes_mean,final_eval_mean,minutes_mean,minutes_std,cpu_minutes_mean,paper_1_500,paper_501_1000,paper_1001_2000,paper_time\n");
         for v in variants {
             let runs: Vec<&RunResult> = results.iter().filter(|r| r.variant == v.name).collect();
             let bins: Vec<Vec<BinSuccess>> = runs
@@ -970,21 +975,29 @@ mod with_training {
                     .collect::<Vec<_>>(),
             );
             let minutes = mean_std(&runs.iter().map(|r| r.seconds / 60.0).collect::<Vec<_>>());
+            let cpu = mean_std(
+                &runs
+                    .iter()
+                    .filter_map(|r| r.cpu_seconds.map(|s| s / 60.0))
+                    .collect::<Vec<_>>(),
+            );
             let _ = writeln!(
                 md,
-                " {} | {} | {} | {} |",
+                " {} | {} | {} | {} | {} |",
                 plain_ms(episodes, 0),
                 percent_ms(eval),
                 plain_ms(minutes, 2),
+                plain_ms(cpu, 2),
                 paper.map_or("–".into(), |p| format!("{:.2}", p[3]))
             );
             let _ = writeln!(
                 csv,
-                ",{},{},{},{},{}",
+                ",{},{},{},{},{},{}",
                 csv_opt(episodes.mean),
                 csv_opt(eval.mean),
                 csv_opt(minutes.mean),
                 csv_opt(minutes.std),
+                csv_opt(cpu.mean),
                 paper.map_or(",,,".into(), |p| format!(
                     "{},{},{},{}",
                     p[0], p[1], p[2], p[3]
@@ -1168,7 +1181,8 @@ mod with_training {
 
     fn runs_csv(results: &[RunResult], budget: &Budget) -> String {
         let mut csv = String::from(
-            "variant,algo,seed,steps,episodes,updates,seconds,steps_per_second,final_eval_success",
+            "variant,algo,seed,steps,episodes,updates,seconds,cpu_seconds,steps_per_second,\
+             final_eval_success",
         );
         for r in &budget.bins {
             let _ = write!(csv, ",success_{}", r.label());
@@ -1177,7 +1191,7 @@ mod with_training {
         for r in results {
             let _ = write!(
                 csv,
-                "{},{},{},{},{},{},{:.2},{:.1},{:.4}",
+                "{},{},{},{},{},{},{:.2},{},{:.1},{:.4}",
                 csv_escape(&r.variant),
                 r.algo,
                 r.seed,
@@ -1185,6 +1199,7 @@ mod with_training {
                 r.episodes,
                 r.updates,
                 r.seconds,
+                r.cpu_seconds.map_or(String::new(), |c| format!("{c:.2}")),
                 r.steps as f64 / r.seconds,
                 r.final_eval_success
             );
