@@ -91,6 +91,9 @@ pub(crate) struct Scratch {
     pub speed_a: Vec<f64>,
     pub speed_b: Vec<f64>,
     pub speed_static: Vec<f64>,
+    /// The capsule terms `A2`, `B2` of the motion bound (`segment.rs`).
+    pub speed_a2: Vec<f64>,
+    pub speed_b2: Vec<f64>,
 }
 
 impl Scratch {
@@ -107,6 +110,8 @@ impl Scratch {
             speed_a: Vec::new(),
             speed_b: Vec::new(),
             speed_static: Vec::new(),
+            speed_a2: Vec::new(),
+            speed_b2: Vec::new(),
         }
     }
 
@@ -124,6 +129,8 @@ impl Scratch {
             self.speed_a = vec![0.0; bodies * (dof + 1)];
             self.speed_b = vec![0.0; bodies * (dof + 1)];
             self.speed_static = vec![0.0; bodies * (dof + 1)];
+            self.speed_a2 = vec![0.0; bodies * (dof + 1)];
+            self.speed_b2 = vec![0.0; bodies * (dof + 1)];
         }
     }
 }

@@ -13,6 +13,16 @@
 //! `D(tau) = min(A tau + B tau^2 / 2, A_s tau)`, with `A = sum_k |dq_k| (rho_k(t) + r)`,
 //! `B = sum_k |dq_k| C_k` and the static `A_s = sum_k |dq_k| (L_k + r)`.
 //!
+//! # Capsule terms
+//! The body also lies within its bounding capsule (segment `e_a e_b`, radius `r_c`, `bounds.rs`):
+//! `dist(p, axis_k) <= max(dist(e_a, axis_k), dist(e_b, axis_k)) + r_c` (the distance to a line
+//! is convex along the segment), and an end point's distance to axis k changes only through
+//! joints `m > k`, at a rate of at most `C2_k = sum_{m>k} |dq_m| (L_m + h)` with `h` the larger
+//! distance of the two ends from the sphere centre. So `A2 tau + B2 tau^2 / 2` with
+//! `A2 = sum_k |dq_k| (max(rho_k(e_a), rho_k(e_b)) + r_c)` and `B2 = sum_k |dq_k| C2_k` bounds the
+//! motion too, and `D(tau)` is the smallest of the three. It is the smaller one for a link that
+//! turns about an axis along its own length (the sphere counts half the length as lever arm).
+//!
 //! # Self pairs: motion relative to the upstream body
 //! The distance between two robot bodies with frames `f_i <= f_j` is the same measured in body
 //! i's moving frame (a rigid motion preserves distances). In that frame body i is fixed and body
@@ -60,7 +70,9 @@
 
 use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
+use crate::shape::to_point;
 use crate::world::CollisionWorld;
+use nalgebra::Point3;
 use parry3d_f64::math::Vector;
 use prophet_ik::Motion;
 
@@ -181,6 +193,32 @@ fn reach_in(a: f64, b: f64, a_s: f64, tau: f64) -> f64 {
     (a * tau + 0.5 * b * tau * tau).min(a_s * tau)
 }
 
+/// The motion bound of a body (or of a self pair's downstream body relative to the upstream
+/// one): `D(tau) = min(A tau + B tau^2 / 2, A2 tau + B2 tau^2 / 2, A_s tau)`, the second term
+/// from the body's bounding capsule (module doc, "Capsule terms").
+#[derive(Debug, Clone, Copy)]
+struct Speed {
+    a: f64,
+    b: f64,
+    a_s: f64,
+    a2: f64,
+    b2: f64,
+}
+
+impl Speed {
+    /// Largest `tau` with `D(tau) <= gap` (each bound alone bounds the motion).
+    #[inline]
+    fn step(&self, gap: f64) -> f64 {
+        step_for(self.a, self.b, self.a_s, gap).max(step_for(self.a2, self.b2, self.a_s, gap))
+    }
+
+    /// `D(tau)`.
+    #[inline]
+    fn reach(&self, tau: f64) -> f64 {
+        reach_in(self.a, self.b, self.a_s, tau).min(reach_in(self.a2, self.b2, self.a_s, tau))
+    }
+}
+
 impl CollisionWorld {
     /// CERTIFIED: whether no configuration on the straight joint segment `qa -> qb` comes closer
     /// than `margin` (m) to an obstacle or to a checked link (default [`SegmentSettings`]).
@@ -213,60 +251,80 @@ impl CollisionWorld {
         }
     }
 
-    /// [`Self::body_speeds`] of body `bi` only.
+    /// [`Self::body_speeds`] of body `bi` only (the body must be placed: its capsule is read).
     fn body_speed(&self, s: &mut Scratch, bi: usize, qa: &[f64], qb: &[f64]) {
         let joints = self.chain.joints();
         let stride = self.dof() + 1;
         let body = &self.bodies[bi];
-        {
-            let c = s.joints[body.frame] * body.sphere_center;
-            let r = body.sphere_radius;
-            let base = bi * stride;
-            let (mut a, mut b, mut a_s) = (0.0, 0.0, 0.0);
-            for lo in body.frame..stride {
-                s.speed_a[base + lo] = 0.0;
-                s.speed_b[base + lo] = 0.0;
-                s.speed_static[base + lo] = 0.0;
-            }
-            // Suffix sum of |dq_m| * L_m over m > k (C_k), built from the last joint down.
-            let mut c_k = 0.0;
-            for k in (0..body.frame).rev() {
-                let dqk = (qb[k] - qa[k]).abs();
-                match joints[k].motion {
-                    Motion::Rotation => {
-                        let f = &s.joints[k + 1];
-                        let axis = f.rotation * joints[k].axis.into_inner();
-                        let rho = (c - f.translation.vector).coords.cross(&axis).norm();
-                        a += dqk * (rho + r);
-                        a_s += dqk * (body.reach[k] + r);
-                        b += dqk * c_k;
-                        c_k += dqk * body.reach[k];
-                    }
-                    Motion::Translation => {
-                        a += dqk;
-                        a_s += dqk;
-                        c_k += dqk;
-                    }
+        let c = s.joints[body.frame] * body.sphere_center;
+        let r = body.sphere_radius;
+        // The bounding capsule in the world: its end points and radius, and how far the ends
+        // are from the sphere centre (their reach is the centre's plus that).
+        let (ca, cb) = s.caps[bi];
+        let (ea, eb) = (to_point(ca), to_point(cb));
+        let rc = body.capsule.radius;
+        let h = (ea - c).norm().max((eb - c).norm());
+        let base = bi * stride;
+        let (mut a, mut b, mut a_s, mut a2, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for lo in body.frame..stride {
+            s.speed_a[base + lo] = 0.0;
+            s.speed_b[base + lo] = 0.0;
+            s.speed_static[base + lo] = 0.0;
+            s.speed_a2[base + lo] = 0.0;
+            s.speed_b2[base + lo] = 0.0;
+        }
+        // Suffix sums of |dq_m| * L_m (C_k) and |dq_m| * (L_m + h) (C2_k) over m > k, built
+        // from the last joint down.
+        let (mut c_k, mut c2_k) = (0.0, 0.0);
+        for k in (0..body.frame).rev() {
+            let dqk = (qb[k] - qa[k]).abs();
+            match joints[k].motion {
+                Motion::Rotation => {
+                    let f = &s.joints[k + 1];
+                    let axis = f.rotation * joints[k].axis.into_inner();
+                    let o = f.translation.vector;
+                    let rho = |p: &Point3<f64>| (p.coords - o).cross(&axis).norm();
+                    a += dqk * (rho(&c) + r);
+                    a2 += dqk * (rho(&ea).max(rho(&eb)) + rc);
+                    a_s += dqk * (body.reach[k] + r);
+                    b += dqk * c_k;
+                    b2 += dqk * c2_k;
+                    c_k += dqk * body.reach[k];
+                    c2_k += dqk * (body.reach[k] + h);
                 }
-                s.speed_a[base + k] = a;
-                s.speed_b[base + k] = b;
-                s.speed_static[base + k] = a_s;
+                Motion::Translation => {
+                    a += dqk;
+                    a2 += dqk;
+                    a_s += dqk;
+                    c_k += dqk;
+                    c2_k += dqk;
+                }
             }
+            s.speed_a[base + k] = a;
+            s.speed_b[base + k] = b;
+            s.speed_static[base + k] = a_s;
+            s.speed_a2[base + k] = a2;
+            s.speed_b2[base + k] = b2;
         }
     }
 
-    /// `(A, B, A_s)` of body `bi` relative to chain frame `lo` (`lo = 0`: the world).
+    /// The motion bound of body `bi` relative to chain frame `lo` (`lo = 0`: the world).
     #[inline]
-    fn speed(&self, s: &Scratch, bi: usize, lo: usize) -> (f64, f64, f64) {
+    fn speed(&self, s: &Scratch, bi: usize, lo: usize) -> Speed {
         let k = bi * (self.dof() + 1) + lo;
-        (s.speed_a[k], s.speed_b[k], s.speed_static[k])
+        Speed {
+            a: s.speed_a[k],
+            b: s.speed_b[k],
+            a_s: s.speed_static[k],
+            a2: s.speed_a2[k],
+            b2: s.speed_b2[k],
+        }
     }
 
-    /// `(A, B, A_s)` bounding the relative motion of a checked pair: the body's world-frame
-    /// bound against an obstacle, the downstream body relative to the upstream body's frame for
-    /// a self pair.
+    /// The motion bound of a checked pair: the body's world-frame bound against an obstacle,
+    /// the downstream body relative to the upstream body's frame for a self pair.
     #[inline]
-    fn pair_speed(&self, s: &Scratch, body: usize, other: Option<usize>) -> (f64, f64, f64) {
+    fn pair_speed(&self, s: &Scratch, body: usize, other: Option<usize>) -> Speed {
         match other {
             None => self.speed(s, body, 0),
             Some(j) => {
@@ -299,8 +357,7 @@ impl CollisionWorld {
         // whose AABB gap to a body is below the body's reach over the whole segment.
         let mut pairs: Vec<PairHorizon> = Vec::new();
         for bi in 0..self.bodies.len() {
-            let (a, b, a_s) = self.speed(s, bi, 0);
-            let whole = reach_in(a, b, a_s, 1.0) + margin + tol;
+            let whole = self.speed(s, bi, 0).reach(1.0) + margin + tol;
             self.for_obstacles_near(
                 bi,
                 &s.aabbs[bi],
@@ -354,7 +411,7 @@ impl CollisionWorld {
                         placed[bi] = true;
                     }
                 }
-                let (a, b, a_s) = self.pair_speed(s, p.body, p.other);
+                let speed = self.pair_speed(s, p.body, p.other);
                 let rest = 1.0 - t;
                 // The bounding volumes bound the distance from below (`bounds.rs`): when the
                 // bound keeps the pair clear for the rest of the segment, or for a good part of
@@ -365,7 +422,7 @@ impl CollisionWorld {
                     (None, None) => unreachable!("a pair has an obstacle or a second body"),
                 };
                 if g > 0.0 && g - margin > tol {
-                    let step = step_for(a, b, a_s, g - margin);
+                    let step = speed.step(g - margin);
                     if step >= rest {
                         p.horizon = f64::INFINITY;
                         continue;
@@ -376,7 +433,7 @@ impl CollisionWorld {
                         continue;
                     }
                 }
-                let cutoff = reach_in(a, b, a_s, rest) + margin + tol;
+                let cutoff = speed.reach(rest) + margin + tol;
                 let pose = s.poses[p.body];
                 let guess = p.normal.map(|n| pose.rotation * n);
                 let (hit, owner) = match (p.obstacle, p.other) {
@@ -410,7 +467,7 @@ impl CollisionWorld {
                     }
                     continue;
                 }
-                p.horizon = t + step_for(a, b, a_s, gap);
+                p.horizon = t + speed.step(gap);
                 next = next.min(p.horizon);
             }
             if let Some(w) = unsafe_hit {
@@ -558,7 +615,7 @@ impl CollisionWorld {
             for bi in std::iter::once(v.body).chain(v.other_body) {
                 self.body_speed(s, bi, qa, qb);
             }
-            let (a, b, a_s) = self.pair_speed(s, v.body, v.other_body);
+            let speed = self.pair_speed(s, v.body, v.other_body);
             // An upper bound of the signed distance keeps the pair closer than the margin: the
             // distance between the two witness points (points of the two bodies) when apart,
             // EPA's depth along the normal when penetrating (EPA's polytope lies inside the
@@ -572,9 +629,77 @@ impl CollisionWorld {
             .max(v.hit.dist);
             let gap = margin - upper;
             if gap > 0.0 {
-                invalid_before = t + step_for(a, b, a_s, gap);
+                invalid_before = t + speed.step(gap);
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+    use crate::shape::to_isometry;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn no_hull_vertex_moves_farther_than_the_motion_bound_in_any_frame() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
+        let world =
+            CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap();
+        let dof = world.dof();
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let (lo_q, hi_q) = world.limits();
+        let (lo_q, hi_q) = (lo_q.to_vec(), hi_q.to_vec());
+        let mut checked = 0;
+        for _ in 0..200 {
+            let qa: Vec<f64> = (0..dof)
+                .map(|k| rng.random_range(lo_q[k].max(-3.0)..hi_q[k].min(3.0)))
+                .collect();
+            let len = rng.random_range(0.05..1.0);
+            let qb: Vec<f64> = qa.iter().map(|a| a + rng.random_range(-len..len)).collect();
+            let t0 = rng.random_range(0.0..0.9);
+            let at =
+                |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
+            // Vertex positions of every body in every chain frame at t0 and the bound there.
+            let (frames0, poses0, speeds): (Vec<_>, Vec<_>, Vec<Vec<Speed>>) =
+                world.with_scratch(|s| {
+                    world.place_bodies(&at(t0), s);
+                    world.body_speeds(s, &qa, &qb);
+                    let speeds = (0..world.bodies.len())
+                        .map(|bi| (0..=dof).map(|lo| world.speed(s, bi, lo)).collect())
+                        .collect();
+                    (s.joints.clone(), s.poses.clone(), speeds)
+                });
+            for _ in 0..5 {
+                let tau = rng.random_range(0.0..(1.0 - t0));
+                let (frames1, poses1) = world.with_scratch(|s| {
+                    world.place_bodies(&at(t0 + tau), s);
+                    (s.joints.clone(), s.poses.clone())
+                });
+                for (bi, body) in world.bodies.iter().enumerate() {
+                    let Some(poly) = body.shape.as_convex_polyhedron() else {
+                        continue;
+                    };
+                    for lo in 0..=body.frame.min(dof) {
+                        let bound = speeds[bi][lo].reach(tau);
+                        let (f0, f1) = (frames0[lo].inverse(), frames1[lo].inverse());
+                        for v in poly.points() {
+                            let p0 = f0 * to_isometry(&poses0[bi]) * to_point(*v);
+                            let p1 = f1 * to_isometry(&poses1[bi]) * to_point(*v);
+                            let moved = (p1 - p0).norm();
+                            assert!(
+                                moved <= bound * (1.0 + 1e-9) + 1e-12,
+                                "body {bi} frame {lo}: moved {moved} > bound {bound}"
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 100_000, "{checked}");
     }
 }
