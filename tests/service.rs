@@ -471,6 +471,18 @@ fn updates_apply_all_or_none_and_later_plans_see_them() {
     let mut good = Request::plan(4, SCENE);
     good.push_update(block("blocker"));
     c.update(&good).unwrap();
+    // A re-send of the same request (same id, same updates; a client retrying after a lost
+    // answer) is answered ok without adding a second sphere; the same updates under another
+    // id are a new request, refused whole (the name is taken).
+    c.update(&good).unwrap();
+    let mut again = good;
+    again.id = 40;
+    match c.update(&again) {
+        Err(prophet_ipc::ClientError::Rejected { status, .. }) => {
+            assert_eq!(status, Status::BadUpdate)
+        }
+        other => panic!("{other:?}"),
+    }
     plan.id = 5;
     match c.plan(&plan) {
         Err(prophet_ipc::ClientError::Rejected { status, detail }) => {

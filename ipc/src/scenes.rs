@@ -20,6 +20,9 @@ pub struct SceneSnapshot {
     pub world: CollisionWorld,
     /// 0 as loaded, +1 per applied update request.
     pub revision: u64,
+    /// The request (its id and updates) that made this snapshot from the previous one; `None`
+    /// as loaded.
+    pub made_by: Option<(u64, Vec<Update>)>,
 }
 
 /// Why scenes could not be loaded.
@@ -130,6 +133,7 @@ impl SceneRegistry {
                 scene,
                 world,
                 revision: 0,
+                made_by: None,
             }),
         );
         Ok(())
@@ -161,17 +165,28 @@ impl SceneRegistry {
         self.len() == 0
     }
 
-    /// Applies `updates` in order to a copy of the scene and swaps it in; on the first failing
-    /// update nothing is applied. Returns the new snapshot.
+    /// Applies `updates` (of request `id`) in order to a copy of the scene and swaps it in; on
+    /// the first failing update nothing is applied. Returns the new snapshot.
+    ///
+    /// A re-sent request is not applied twice: when the current snapshot was made by a request
+    /// with the same id and the same updates (nothing applied since), that snapshot is the
+    /// answer. (Applying it again would leave the same scene or be refused whole: each update
+    /// names its obstacle and sets, not shifts, its pose; see docs/ipc.md.)
     pub fn apply(
         &self,
         name: &str,
+        id: u64,
         updates: &[Update],
     ) -> Result<Arc<SceneSnapshot>, RequestError> {
         let _writer = self.writer.lock().expect("scene writer lock");
         let current = self.get(name).ok_or_else(|| RequestError::UnknownScene {
             name: name.to_string(),
         })?;
+        if let Some((made_id, made_updates)) = &current.made_by {
+            if *made_id == id && made_updates.as_slice() == updates {
+                return Ok(current);
+            }
+        }
         let mut world = current.world.clone();
         for (index, u) in updates.iter().enumerate() {
             let r = match u {
@@ -188,6 +203,7 @@ impl SceneRegistry {
             scene: current.scene.clone(),
             world,
             revision: current.revision + 1,
+            made_by: Some((id, updates.to_vec())),
         });
         self.scenes
             .write()

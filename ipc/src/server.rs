@@ -412,7 +412,7 @@ impl Worker {
         };
         match d.kind {
             RequestKind::Stats => Answer::Stats(self.stats.snapshot()),
-            RequestKind::Update => match self.registry.apply(&d.scene, &d.updates) {
+            RequestKind::Update => match self.registry.apply(&d.scene, d.id, &d.updates) {
                 Ok(s) => {
                     info!(scene = %d.scene, revision = s.revision, updates = d.updates.len(), "scene updated");
                     Answer::Updated
@@ -434,7 +434,7 @@ impl Worker {
                     name: d.scene.clone(),
                 })?
         } else {
-            self.registry.apply(&d.scene, &d.updates)?
+            self.registry.apply(&d.scene, d.id, &d.updates)?
         };
         check_joint_counts(d, snapshot.world.dof())?;
         let time_limit = d.time_limit.unwrap_or(self.settings.planner.time_limit);
