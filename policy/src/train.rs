@@ -490,6 +490,80 @@ pub fn train_with(
     })
 }
 
+/// A policy run alone on every feasible goal of every scene of an environment (see
+/// [`evaluate_every_goal`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct GoalSweep {
+    pub scenes: usize,
+    /// Scenes none of whose goals has a collision-free IK configuration (no feasible goal).
+    pub scenes_without_feasible_goal: usize,
+    /// Feasible goals: one deterministic episode each.
+    pub goals: usize,
+    pub reached: usize,
+    pub collided: usize,
+    pub time_limit: usize,
+}
+
+impl GoalSweep {
+    /// Reached without collision, over the feasible goals.
+    pub fn success_rate(&self) -> f64 {
+        self.reached as f64 / self.goals.max(1) as f64
+    }
+}
+
+/// Runs `act` alone (no repair, no fallback) from each scene's start to every feasible goal
+/// (a goal with a collision-free IK configuration: the environment's usable goals) of every
+/// scene of `env`, one episode each, in scene and goal order. Collision is the environment's
+/// (each step's configuration), not the planner's certification of the segments between steps.
+pub fn evaluate_every_goal(
+    env: &mut crate::env::Env,
+    act: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+) -> Result<GoalSweep, crate::env::EnvError> {
+    use crate::env::{EnvError, SceneSource};
+    let scenes = match &env.config().scenes {
+        SceneSource::Files { paths } => paths.len(),
+        SceneSource::Generated { count, .. } => *count,
+    };
+    let mut sweep = GoalSweep {
+        scenes,
+        ..GoalSweep::default()
+    };
+    for index in 0..scenes {
+        match env.reset_to(index, 0) {
+            Ok(_) => {}
+            Err(EnvError::NoReachableGoal { .. }) => {
+                sweep.scenes_without_feasible_goal += 1;
+                continue;
+            }
+            Err(e) => return Err(e),
+        }
+        for goal in 0..env.scene().goals.len() {
+            let mut obs = env.reset_to(index, goal)?;
+            sweep.goals += 1;
+            loop {
+                let step = env.step(&act(&obs));
+                obs = step.observation;
+                match step.outcome {
+                    Outcome::Running => {}
+                    Outcome::Reached => {
+                        sweep.reached += 1;
+                        break;
+                    }
+                    Outcome::Collided => {
+                        sweep.collided += 1;
+                        break;
+                    }
+                    Outcome::TimeLimit => {
+                        sweep.time_limit += 1;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    Ok(sweep)
+}
+
 /// The learning curve as CSV: a header line, then one line per evaluation.
 pub fn curve_csv(curve: &[CurvePoint]) -> String {
     let mut out =

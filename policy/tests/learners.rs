@@ -17,7 +17,9 @@ use prophet_policy::checkpoint::{
 };
 use prophet_policy::memory::Batch;
 use prophet_policy::nn::{Mlp, OutputActivation, SoftUpdate};
-use prophet_policy::train::{train, TrainSettings};
+use prophet_policy::train::{
+    episodes_csv, evaluate_every_goal, train, CurvePoint, Evaluation, TrainReport, TrainSettings,
+};
 use prophet_policy::Environment;
 use rand::{Rng, SeedableRng};
 use tch::{nn::VarStore, Device, Kind, Tensor};
@@ -438,4 +440,157 @@ fn training_refuses_an_environment_of_other_dimensions() {
     .unwrap();
     assert_eq!(err.kind(), "dimension_mismatch");
     let _ = env.observation_dim();
+}
+
+#[test]
+fn the_episode_log_holds_every_ended_episode_in_order_and_its_csv_one_line_each() {
+    tch::set_num_threads(1);
+    let mut env = PointReach::new(4);
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut learner = build(Algo::Td3, 4, 2, &small(), &mut rng).unwrap();
+    let settings = TrainSettings {
+        steps: 600,
+        batch_size: 32,
+        warmup_steps: 100,
+        eval_every: 300,
+        eval_episodes: 2,
+        seed: 4,
+        ..TrainSettings::default()
+    };
+    let report = train(
+        learner.as_mut(),
+        &mut env,
+        &mut || Box::new(PointReach::new(98)),
+        &settings,
+        &mut |_| {},
+    )
+    .unwrap();
+    let log = &report.episode_log;
+    assert_eq!(log.len() as u64, report.episodes);
+    assert!(!log.is_empty());
+    let mut previous_end = 0;
+    for (i, e) in log.iter().enumerate() {
+        assert_eq!(e.episode, i as u64 + 1);
+        // Episodes follow each other: each starts the step after the previous one ended.
+        assert_eq!(e.end_step, previous_end + e.length, "episode {}", e.episode);
+        previous_end = e.end_step;
+    }
+    assert!(previous_end <= 600);
+    let csv = episodes_csv(log);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "episode,end_step,length,outcome,success,return");
+    assert_eq!(lines.len(), log.len() + 1);
+    let successes = lines[1..]
+        .iter()
+        .filter(|l| l.split(',').nth(4) == Some("1"))
+        .count();
+    let reached = log
+        .iter()
+        .filter(|e| e.outcome == prophet_policy::Outcome::Reached)
+        .count();
+    assert_eq!(successes, reached);
+    // TD3 steps its actor on every second of the 500 updates.
+    assert_eq!(report.updates, 500);
+    assert_eq!(report.policy_updates, 250);
+    assert_eq!(
+        report.policy_updates_per_1000_steps(600),
+        250.0 * 1000.0 / 600.0
+    );
+}
+
+#[test]
+fn steps_to_a_level_is_the_first_evaluation_at_or_above_it() {
+    let point = |step: u64, eval_success: f64| CurvePoint {
+        step,
+        episodes: 0,
+        updates: 0,
+        train_success: 0.0,
+        eval_success,
+        eval_return: 0.0,
+        seconds: 0.0,
+    };
+    let report = TrainReport {
+        curve: vec![
+            point(1000, 0.5),
+            point(2000, 0.95),
+            point(3000, 0.85),
+            point(4000, 0.9),
+        ],
+        episode_log: Vec::new(),
+        episodes: 0,
+        updates: 0,
+        policy_updates: 0,
+        seconds: 0.0,
+        final_evaluation: Evaluation {
+            episodes: 1,
+            reached: 0,
+            collided: 0,
+            mean_return: 0.0,
+            mean_length: 0.0,
+        },
+    };
+    assert_eq!(report.steps_to(0.9), Some(2000));
+    assert_eq!(report.steps_to(0.96), None);
+}
+
+#[test]
+fn the_goal_sweep_runs_one_episode_per_feasible_goal_of_every_scene() {
+    use prophet_policy::env::{Env, EnvConfig, SceneSource};
+    let config = EnvConfig {
+        scenes: SceneSource::Generated {
+            family: "table_low".into(),
+            seed: 5,
+            count: 4,
+            max_clutter: None,
+        },
+        ..EnvConfig::default()
+    };
+    // The reference: every scene's usable goals counted and run here, one by one, with the
+    // same straight-line policy (the joint offset to the nearest IK goal, observation [12, 18)).
+    let straight = |obs: &[f32]| -> Vec<f32> {
+        obs[12..18]
+            .iter()
+            .map(|o| (o * std::f32::consts::PI / 0.05).clamp(-1.0, 1.0))
+            .collect()
+    };
+    let mut env = Env::new(config.clone(), 0).unwrap();
+    let (mut goals, mut reached, mut collided) = (0, 0, 0);
+    for index in 0..4 {
+        env.reset_to(index, 0).unwrap();
+        for goal in 0..env.scene().goals.len() {
+            let mut obs = env.reset_to(index, goal).unwrap();
+            goals += 1;
+            loop {
+                let s = env.step(&straight(&obs));
+                obs = s.observation;
+                match s.outcome {
+                    prophet_policy::Outcome::Running => {}
+                    prophet_policy::Outcome::Reached => {
+                        reached += 1;
+                        break;
+                    }
+                    prophet_policy::Outcome::Collided => {
+                        collided += 1;
+                        break;
+                    }
+                    prophet_policy::Outcome::TimeLimit => break,
+                }
+            }
+        }
+    }
+    let mut env = Env::new(config, 1).unwrap();
+    let sweep = evaluate_every_goal(&mut env, &mut |o| straight(o)).unwrap();
+    assert_eq!(sweep.scenes, 4);
+    assert_eq!(
+        (sweep.goals, sweep.reached, sweep.collided),
+        (goals, reached, collided)
+    );
+    assert_eq!(
+        sweep.goals,
+        sweep.reached + sweep.collided + sweep.time_limit
+    );
+    assert!(sweep.reached > 0);
+    // Standing still reaches nothing.
+    let still = evaluate_every_goal(&mut env, &mut |_| vec![0.0; 6]).unwrap();
+    assert_eq!((still.goals, still.reached), (goals, 0));
 }

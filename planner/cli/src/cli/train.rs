@@ -42,9 +42,9 @@ pub struct TrainArgs {
     /// Seeds the networks, the exploration, the batches and the training scenes.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder (created if missing).
-    #[arg(short, long)]
-    pub output: PathBuf,
+    /// Output folder (created if missing); not needed with `--evaluate`.
+    #[arg(short, long, required_unless_present = "evaluate")]
+    pub output: Option<PathBuf>,
     /// Evaluate every this many steps (and at the end) on held-out generated scenes.
     #[arg(long, default_value_t = 5_000)]
     pub eval_every: u64,
@@ -82,6 +82,14 @@ pub struct TrainArgs {
     /// Generated training scenes of the family (`--scenes FAMILY` only).
     #[arg(long, default_value_t = 100)]
     pub training_scenes: usize,
+    /// The policy-alone sweep: the deployed actor (backend-free inference, no repair, no
+    /// fallback) from the start to every feasible goal of this many generated scenes of the
+    /// `--scenes` family (a seed of their own), after training; 0: none.
+    #[arg(long, default_value_t = 0)]
+    pub sweep: usize,
+    /// Train nothing: run the sweep (`--sweep`, default 500 then) on the checkpoint folder DIR.
+    #[arg(long, value_name = "DIR")]
+    pub evaluate: Option<PathBuf>,
 }
 
 #[cfg(not(feature = "train"))]
@@ -324,7 +332,68 @@ mod with_libtorch {
         })
     }
 
+    /// Offset of the sweep's generator seed from `--seed` (apart from the training and
+    /// evaluation scenes).
+    const SWEEP_SEED_OFFSET: u64 = 2_000_029;
+
+    /// The policy-alone sweep of the checkpoint in `dir` (see `--sweep`).
+    fn sweep(args: &TrainArgs, dir: &std::path::Path, scenes: usize) -> Result<Value, CliError> {
+        use prophet_policy::env::{Env, SceneSource};
+        use prophet_policy::inference::{Actor, Scratch};
+        let family = match args.scenes.as_slice() {
+            [one]
+                if prophet_safety::generate::Family::ALL
+                    .iter()
+                    .any(|f| f.name() == one.as_str()) =>
+            {
+                one.clone()
+            }
+            _ => {
+                return Err(CliError::bad_input(
+                    "bad_sweep_scenes",
+                    "the sweep needs --scenes FAMILY (generated scenes)",
+                ))
+            }
+        };
+        let (actor, manifest) = Actor::load(dir).map_err(|e| bad(e.kind(), &e))?;
+        let mut config = manifest.env.unwrap_or_default();
+        let seed = args.seed.wrapping_add(SWEEP_SEED_OFFSET);
+        config.scenes = SceneSource::Generated {
+            family: family.clone(),
+            seed,
+            count: scenes,
+            max_clutter: None,
+        };
+        let started = Instant::now();
+        let mut env = Env::new(config, seed).map_err(|e| bad(e.kind(), &e))?;
+        let mut scratch = Scratch::default();
+        let mut action = vec![0.0f32; actor.action_dim()];
+        let mut act = |obs: &[f32]| {
+            actor.act_with(obs, &mut action, &mut scratch);
+            action.clone()
+        };
+        let result = prophet_policy::train::evaluate_every_goal(&mut env, &mut act)
+            .map_err(|e| failed(e.kind(), &e))?;
+        Ok(json!({
+            "checkpoint": dir.display().to_string(),
+            "family": family,
+            "generator_seed": seed,
+            "scenes": result.scenes,
+            "scenes_without_feasible_goal": result.scenes_without_feasible_goal,
+            "feasible_goals": result.goals,
+            "reached": result.reached,
+            "collided": result.collided,
+            "time_limit": result.time_limit,
+            "success_rate": result.success_rate(),
+            "seconds": round3(started.elapsed()),
+        }))
+    }
+
     pub fn run(args: &TrainArgs) -> Result<ExitCode, CliError> {
+        if let Some(dir) = &args.evaluate {
+            let scenes = if args.sweep == 0 { 500 } else { args.sweep };
+            return Ok(print_json(&json!({ "sweep": sweep(args, dir, scenes)? })));
+        }
         let algo: Algo = args
             .algo
             .parse()
@@ -511,7 +580,10 @@ mod with_libtorch {
             arrays = promote_prophet(arrays);
         }
 
-        let dir = &args.output;
+        let dir = args
+            .output
+            .as_ref()
+            .expect("clap requires --output unless --evaluate");
         let manifest = PolicyManifest {
             observation_dim: learner.observation_dim(),
             action_dim: learner.action_dim(),
@@ -532,6 +604,11 @@ mod with_libtorch {
                 tracing::warn!(error = %e, "no PNG learning curve");
                 Value::Null
             }
+        };
+        let sweep_result = if args.sweep > 0 {
+            sweep(args, dir, args.sweep)?
+        } else {
+            Value::Null
         };
         Ok(print_json(&json!({
             "algo": algo.to_string(),
@@ -564,6 +641,7 @@ mod with_libtorch {
             })),
             "evaluation": evaluation_json(&report.final_evaluation),
             "deployed": deployed,
+            "sweep": sweep_result,
             "checkpoint": dir.join(prophet_policy::checkpoint::WEIGHTS_FILE).display().to_string(),
             "curve_csv": dir.join("curve.csv").display().to_string(),
             "episodes_csv": dir.join("episodes.csv").display().to_string(),
