@@ -462,7 +462,7 @@ impl CollisionWorld {
                 if gap <= tol {
                     // The witness is the deepest pair at `t`: the pairs not re-evaluated here
                     // are proven at least `margin` apart, so only the others can be deeper.
-                    if unsafe_hit.map_or(true, |w| h.dist < w.distance) {
+                    if unsafe_hit.is_none_or(|w| h.dist < w.distance) {
                         unsafe_hit = Some(self.witness(p.body, owner, &h));
                     }
                     continue;
