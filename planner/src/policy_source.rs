@@ -158,10 +158,15 @@ impl PolicySource {
                 previous[i] = a;
                 q[i] = (q[i] + a as f64 * step[i]).clamp(lower[i], upper[i]);
             }
-            let m = observer.observe(world, &q, goal, &previous, &mut observation);
-            if m.min_obstacle_distance < env.collision_margin
-                || !world.is_valid(&q, env.collision_margin)
-            {
+            let (m, collided) = observer.observe_checked(
+                world,
+                &q,
+                goal,
+                &previous,
+                env.collision_margin,
+                &mut observation,
+            );
+            if collided {
                 return None;
             }
             if path.last().is_some_and(|p| p != &q) {

@@ -3,7 +3,9 @@
 //! with seeded random actions (seed 3) and a reset whenever an episode ends (issue 5: at least
 //! 100,000 steps/s per core, i.e. at most 10 us a step). The parts of a step are measured
 //! alone at the configurations such a run visits: TCP forward kinematics, the per-body
-//! obstacle features, the early-exit validity check, the observation assembly and the reward.
+//! obstacle features (cold, as `link_features`; warm-started along the run, as the observation
+//! computes them; and warm together with the validity check, as a step does), the early-exit
+//! validity check, the observation assembly and the reward.
 //!
 //! Besides criterion's wall-clock time, each case prints `cpu time per call`: the time the
 //! benchmark thread ran on a CPU (Linux `/proc/thread-self/schedstat`, tick-updated, so read
@@ -16,6 +18,8 @@ use prophet_policy::env::{Env, EnvConfig, SceneSource};
 use prophet_policy::observation::{build_observation, ObservationInputs, ObservationSettings};
 use prophet_policy::reward::{CorSettings, RewardInputs};
 use prophet_policy::Environment;
+use prophet_safety::features::FEATURE_RANGE;
+use prophet_safety::FeatureWarmStart;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -27,11 +31,34 @@ fn cpu_ns() -> u64 {
         .expect("Linux /proc/thread-self/schedstat")
 }
 
-/// Runs `f` for about two seconds of wall time and prints the cpu and wall time per call.
+/// `PROPHET_BENCH_CALLS=N`: every [`report`] makes exactly N calls (instead of about two
+/// seconds' worth) and criterion's own measurement is skipped, so that instruction counts
+/// (`valgrind --tool=callgrind`) of a run are reproducible.
+fn fixed_calls() -> Option<u64> {
+    std::env::var("PROPHET_BENCH_CALLS").ok().map(|v| {
+        v.parse()
+            .expect("PROPHET_BENCH_CALLS must be a number of calls")
+    })
+}
+
+/// Runs `f` for about two seconds of wall time (or [`fixed_calls`] times) and prints the cpu
+/// and wall time per call. `PROPHET_BENCH_ONLY=NAME` skips every other case (for
+/// `valgrind --tool=callgrind --toggle-collect='*report*'`: one case's instructions alone).
+#[inline(never)]
 fn report(name: &str, mut f: impl FnMut()) {
+    if std::env::var("PROPHET_BENCH_ONLY").is_ok_and(|only| only != name) {
+        return;
+    }
     let (t0, c0) = (Instant::now(), cpu_ns());
     let mut n = 0u64;
-    while t0.elapsed().as_secs_f64() < 2.0 {
+    let fixed = fixed_calls();
+    if let Some(calls) = fixed {
+        while n < calls {
+            f();
+            n += 1;
+        }
+    }
+    while fixed.is_none() && t0.elapsed().as_secs_f64() < 2.0 {
         for _ in 0..100 {
             f();
         }
@@ -78,7 +105,9 @@ fn steps(c: &mut Criterion) {
         }
         std::hint::black_box(s);
     };
-    c.bench_function("env_step/ur10_10_obstacles", |b| b.iter(&mut step));
+    if fixed_calls().is_none() {
+        c.bench_function("env_step/ur10_10_obstacles", |b| b.iter(&mut step));
+    }
     report("env_step/ur10_10_obstacles", &mut step);
     println!("env_step: {ended} episodes ended in {k} steps");
 
@@ -107,6 +136,21 @@ fn steps(c: &mut Criterion) {
     report("env_part/link_features", || {
         world.link_features(next(), &mut features);
         std::hint::black_box(&features);
+    });
+    // The warm-started search the observation uses, over the same consecutive configurations.
+    let mut warm = FeatureWarmStart::new();
+    report("env_part/link_features_warm", || {
+        world.link_features_warm(next(), FEATURE_RANGE, &mut warm, &mut features);
+        std::hint::black_box(&features);
+    });
+    report("env_part/link_features_and_validity", || {
+        std::hint::black_box(world.link_features_and_validity(
+            next(),
+            FEATURE_RANGE,
+            0.0,
+            &mut warm,
+            &mut features,
+        ));
     });
     report("env_part/is_valid", || {
         std::hint::black_box(world.is_valid(next(), 0.0));

@@ -577,17 +577,16 @@ impl Environment for Env {
             self.q[i] = (self.q[i] + a as f64 * self.step_size[i]).clamp(lower[i], upper[i]);
         }
         let goal = &loaded.goals[self.goal].1;
-        let m = self.observer.observe(
+        // Arm-obstacle pairs from the features; the validity check adds the self pairs (it
+        // stops at the first pair closer than the margin). One placement of the bodies.
+        let (m, collided) = self.observer.observe_checked(
             &loaded.world,
             &self.q,
             goal,
             &self.previous_action,
+            self.config.collision_margin,
             &mut self.observation,
         );
-        let margin = self.config.collision_margin;
-        // Arm-obstacle pairs from the features; the validity check adds the self pairs (it
-        // stops at the first pair closer than the margin).
-        let collided = m.min_obstacle_distance < margin || !loaded.world.is_valid(&self.q, margin);
         let reached = !collided
             && m.position_error <= self.config.position_tolerance
             && m.rotation_error <= self.config.orientation_tolerance;

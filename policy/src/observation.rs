@@ -18,7 +18,7 @@
 
 use nalgebra::Isometry3;
 use prophet_safety::features::FEATURE_RANGE;
-use prophet_safety::{CollisionWorld, LinkFeature};
+use prophet_safety::{CollisionWorld, FeatureWarmStart, LinkFeature};
 use serde::{Deserialize, Serialize};
 
 /// Scales of the observation (see the module doc).
@@ -162,6 +162,7 @@ pub struct Measured {
 pub struct Observer {
     pub settings: ObservationSettings,
     features: Vec<LinkFeature>,
+    warm: FeatureWarmStart,
 }
 
 impl Observer {
@@ -169,6 +170,7 @@ impl Observer {
         Observer {
             settings,
             features: Vec::new(),
+            warm: FeatureWarmStart::new(),
         }
     }
 
@@ -186,6 +188,11 @@ impl Observer {
 
     /// Observes configuration `q` in `world` heading for `goal` after `previous_action`: writes
     /// the observation into `out` and returns what was measured.
+    ///
+    /// The features come from the safety crate's warm-started search
+    /// ([`CollisionWorld::link_features_warm`], kept between calls): the same values as
+    /// [`CollisionWorld::link_features`], cheaper when consecutive calls observe nearby
+    /// configurations.
     pub fn observe(
         &mut self,
         world: &CollisionWorld,
@@ -194,8 +201,45 @@ impl Observer {
         previous_action: &[f32],
         out: &mut Vec<f32>,
     ) -> Measured {
+        world.link_features_warm(q, FEATURE_RANGE, &mut self.warm, &mut self.features);
+        self.measure(world, q, goal, previous_action, out)
+    }
+
+    /// [`Self::observe`] and whether `q` collides: a checked pair closer than `margin`
+    /// (arm-obstacle pairs from the features, self pairs from the safety crate's validity
+    /// check), with the bodies placed once
+    /// ([`CollisionWorld::link_features_and_validity`]). Equals
+    /// `m.min_obstacle_distance < margin || !world.is_valid(q, margin)`.
+    pub fn observe_checked(
+        &mut self,
+        world: &CollisionWorld,
+        q: &[f64],
+        goal: &GoalConfigurations,
+        previous_action: &[f32],
+        margin: f64,
+        out: &mut Vec<f32>,
+    ) -> (Measured, bool) {
+        let valid = world.link_features_and_validity(
+            q,
+            FEATURE_RANGE,
+            margin,
+            &mut self.warm,
+            &mut self.features,
+        );
+        let m = self.measure(world, q, goal, previous_action, out);
+        (m, !valid || m.min_obstacle_distance < margin)
+    }
+
+    /// The observation and measurements at `q` from the features already computed.
+    fn measure(
+        &self,
+        world: &CollisionWorld,
+        q: &[f64],
+        goal: &GoalConfigurations,
+        previous_action: &[f32],
+        out: &mut Vec<f32>,
+    ) -> Measured {
         let tcp = world.chain().tcp_pose(q);
-        world.link_features(q, &mut self.features);
         let nearest = goal.nearest(q);
         let (lower, upper) = world.limits();
         build_observation(

@@ -344,3 +344,81 @@ fn scene_files_work_as_a_source() {
     let s = env.step(&[0.0; 6]);
     assert_eq!(s.outcome, Outcome::Running);
 }
+
+/// The observation and the collision decision of every step against the cold queries they
+/// replaced (the safety crate's `link_features` into `build_observation`, and
+/// `min distance < margin || !is_valid`): seeded random actions in generated table_low, medium
+/// and high scenes, margins 0 and 0.02 m, 3,000 steps in all. The warm-started search may only
+/// change the cost, not a value (the tolerance 1e-6 is far above what it changes: nothing).
+#[test]
+fn warm_started_steps_observe_what_the_cold_queries_observe() {
+    use prophet_policy::observation::{build_observation, ObservationInputs};
+    use prophet_safety::features::FEATURE_RANGE;
+    let (mut steps, mut collided, mut near) = (0usize, 0usize, 0usize);
+    let (mut features, mut want) = (Vec::new(), Vec::new());
+    for (k, family) in ["table_low", "table_medium", "table_high"]
+        .iter()
+        .enumerate()
+    {
+        for margin in [0.0, 0.02] {
+            let c = EnvConfig {
+                collision_margin: margin,
+                ..config(family, 3, None)
+            };
+            let mut env = Env::new(c, 40 + k as u64).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(90 + k as u64);
+            env.reset();
+            for _ in 0..500 {
+                let a: Vec<f32> = (0..env.action_dim())
+                    .map(|_| rng.random_range(-1.0..=1.0))
+                    .collect();
+                let s = env.step(&a);
+                let loaded = env.scene();
+                let world = &loaded.world;
+                let q = env.joints();
+                world.link_features(q, &mut features);
+                let (lower, upper) = world.limits();
+                let goal = env.goal();
+                let previous: Vec<f32> = a.iter().map(|v| v.clamp(-1.0, 1.0)).collect();
+                build_observation(
+                    &env.config().observation,
+                    &ObservationInputs {
+                        q,
+                        lower,
+                        upper,
+                        tcp: &world.chain().tcp_pose(q),
+                        goal: &goal.pose,
+                        nearest_goal: &goal.configurations[goal.nearest(q)],
+                        features: &features,
+                        previous_action: &previous,
+                    },
+                    &mut want,
+                );
+                assert_eq!(s.observation.len(), want.len());
+                for (i, (g, w)) in s.observation.iter().zip(&want).enumerate() {
+                    assert!(
+                        (g - w).abs() <= 1e-6,
+                        "observation[{i}] at {q:?}: {g} (warm) vs {w} (cold)"
+                    );
+                }
+                let min = features
+                    .iter()
+                    .map(|f| f.distance)
+                    .fold(FEATURE_RANGE, f64::min);
+                let old = min < margin || !world.is_valid(q, margin);
+                assert_eq!(s.outcome == Outcome::Collided, old, "collision at {q:?}");
+                collided += usize::from(old);
+                near += features.iter().filter(|f| f.obstacle.is_some()).count();
+                steps += 1;
+                if s.outcome.done() {
+                    env.reset();
+                }
+            }
+        }
+    }
+    assert_eq!(steps, 3000);
+    assert!(
+        collided > 0 && near > steps * 5,
+        "{collided} collisions, {near} near features"
+    );
+}

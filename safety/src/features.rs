@@ -3,13 +3,54 @@
 //! direction towards it.
 //!
 //! Uses the broad phase, bounds and narrow phase of `clearance.rs` (see its module doc).
+//!
+//! # Warm starts (for environment steps and policy rollouts)
+//! [`CollisionWorld::link_features_warm`] answers the same question as
+//! [`CollisionWorld::link_features_within`] at a sequence of nearby configurations. A
+//! [`FeatureWarmStart`] remembers, per body, the obstacle that was closest at the last query.
+//! The next query runs the narrow phase on that pair first, so that the best distance is
+//! (usually) already the final one when the other obstacles are visited: those are then pruned
+//! by their lower bounds or end early in the narrow phase ("farther than the cutoff"). With few
+//! obstacles the candidates are collected by a linear scan of the obstacles' bounds instead of
+//! the BVH (the same candidates or more: the BVH only prunes pairs whose bound already prunes
+//! them). Only the order of the visit changes: every pair starts GJK where the cold search
+//! starts it, and a pair's result does not depend on the cutoff unless it lies beyond it, so
+//! the features are the cold search's values bit for bit (up to which obstacle is named when
+//! two are exactly equally close). Starting GJK along the pair's last normal would save about
+//! 13 % more instructions per environment step but moves directions by up to 2.3e-6 (GJK's
+//! tolerance), so it is not done.
+//!
+//! [`CollisionWorld::link_features_and_validity`] also answers [`CollisionWorld::is_valid`]
+//! from the same placed bodies: the arm-obstacle part from the features (their minimum against
+//! the margin), the self pairs as `is_valid` checks them.
 
 use nalgebra::Vector3;
 
-use crate::clearance::prunable;
+use crate::clearance::{prunable, Scratch};
 use crate::collision_model::Body;
 use crate::shape::to_vector3;
 use crate::world::CollisionWorld;
+
+/// Up to this many obstacles, candidates come from a linear scan of their bounds, not the BVH.
+const LINEAR_SCAN: usize = 64;
+
+/// Per body: the obstacle that was closest at the last warm query. Only a hint: a stale or
+/// foreign one (another world, moved obstacles) costs time, never correctness.
+#[derive(Debug, Clone, Default)]
+pub struct FeatureWarmStart {
+    last: Vec<Option<u32>>,
+}
+
+impl FeatureWarmStart {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Forgets every remembered pair.
+    pub fn clear(&mut self) {
+        self.last.clear();
+    }
+}
 
 /// Closest obstacle of one robot link or attachment (for the policy's observation).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,5 +136,137 @@ impl CollisionWorld {
             }
             s.cands = cands;
         });
+    }
+
+    /// [`Self::link_features_within`] starting from `warm` and updating it (see the module
+    /// doc): the same features, fewer instructions at nearby configurations.
+    pub fn link_features_warm(
+        &self,
+        q: &[f64],
+        range: f64,
+        warm: &mut FeatureWarmStart,
+        out: &mut Vec<LinkFeature>,
+    ) {
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            self.features_placed(s, range, warm, out);
+        });
+    }
+
+    /// [`Self::link_features_warm`] and, from the same placed bodies, whether every checked
+    /// pair is at least `margin` apart (what [`Self::is_valid`] answers): arm-obstacle pairs by
+    /// the features' minimum (when `margin < range`; otherwise by `is_valid`'s own search), self
+    /// pairs exactly as `is_valid` checks them.
+    pub fn link_features_and_validity(
+        &self,
+        q: &[f64],
+        range: f64,
+        margin: f64,
+        warm: &mut FeatureWarmStart,
+        out: &mut Vec<LinkFeature>,
+    ) -> bool {
+        self.with_scratch(|s| {
+            self.place_bodies(q, s);
+            self.features_placed(s, range, warm, out);
+            if margin >= range {
+                return self.valid_placed(s, margin);
+            }
+            if out.iter().any(|f| f.distance < margin) {
+                return false;
+            }
+            !self.self_pairs.iter().any(|&(i, j)| {
+                let (i, j) = (i as usize, j as usize);
+                !prunable(self.self_bound(s, i, j), margin)
+                    && matches!(self.body_body(i, j, s, margin), Some(h) if h.dist < margin)
+            })
+        })
+    }
+
+    /// The warm feature search at the configuration placed in `s`.
+    fn features_placed(
+        &self,
+        s: &mut Scratch,
+        range: f64,
+        warm: &mut FeatureWarmStart,
+        out: &mut Vec<LinkFeature>,
+    ) {
+        out.clear();
+        warm.last.resize(self.bodies.len(), None);
+        let mut cands = std::mem::take(&mut s.cands);
+        for b in 0..self.bodies.len() {
+            let owner = self.bodies[b].owner;
+            if out.last().map(|f| f.body) != Some(owner) {
+                out.push(LinkFeature {
+                    body: owner,
+                    distance: range,
+                    direction: Vector3::zeros(),
+                    obstacle: None,
+                });
+            }
+            let feature = out.last_mut().expect("pushed");
+            let excluded = &self.excluded[b];
+            let pose = s.poses[b];
+            // The remembered pair first, GJK starting along its last normal.
+            let tried = match warm.last[b] {
+                Some(o) if (o as usize) < self.obstacles.len() && !excluded.contains(&o) => {
+                    let o = o as usize;
+                    if !prunable(self.obstacle_bound(s, b, o), feature.distance) {
+                        if let Some(h) = self.body_obstacle(b, &pose, o, feature.distance) {
+                            if h.dist < feature.distance {
+                                feature.distance = h.dist;
+                                feature.direction = to_vector3(h.n);
+                                feature.obstacle = Some(Body::Obstacle(o));
+                                warm.last[b] = Some(o as u32);
+                            }
+                        }
+                    }
+                    Some(o)
+                }
+                _ => None,
+            };
+            cands.clear();
+            let bound = feature.distance;
+            let mut consider = |o: usize| {
+                if Some(o) != tried {
+                    let lb = self.obstacle_bound(s, b, o);
+                    if !prunable(lb, bound) {
+                        cands.push((lb, b as u32, o as u32, false));
+                    }
+                }
+            };
+            if self.obstacles.len() <= LINEAR_SCAN {
+                for o in 0..self.obstacles.len() {
+                    if !excluded.contains(&(o as u32)) {
+                        consider(o);
+                    }
+                }
+            } else {
+                self.for_obstacles_near(
+                    b,
+                    &s.aabbs[b],
+                    || bound,
+                    |o| {
+                        consider(o);
+                        true
+                    },
+                );
+            }
+            cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+            for &(lb, _, o, _) in &cands {
+                if prunable(lb, feature.distance) {
+                    break;
+                }
+                let o = o as usize;
+                if let Some(h) = self.body_obstacle(b, &pose, o, feature.distance) {
+                    if h.dist < feature.distance {
+                        feature.distance = h.dist;
+                        feature.direction = to_vector3(h.n);
+                        feature.obstacle = Some(Body::Obstacle(o));
+                        warm.last[b] = Some(o as u32);
+                    }
+                }
+            }
+        }
+        s.cands = cands;
     }
 }

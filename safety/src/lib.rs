@@ -20,7 +20,7 @@ pub use certify::{
 };
 pub use clearance::{PairDistance, Witness};
 pub use collision_model::Body;
-pub use features::LinkFeature;
+pub use features::{FeatureWarmStart, LinkFeature};
 pub use scene::{Scene, SceneError};
 pub use segment::{SegmentCheck, SegmentSettings};
 pub use trajectory::{Trajectory, TrajectoryError, TrajectoryPoint};

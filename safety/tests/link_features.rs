@@ -8,6 +8,12 @@
 //! shelf, so negative distances are covered). Per feature body: the nearest obstacle must be
 //! the same one, the distance within 1e-9 m and the direction within 1e-9; beyond the range the
 //! feature must say so (distance = range, no obstacle, zero direction).
+//!
+//! The warm-started search ([`CollisionWorld::link_features_warm`], used by the policy's
+//! observation) against the cold one along seeded random walks of environment-sized steps
+//! (with jumps to random configurations, so that stale warm starts are covered), and
+//! [`CollisionWorld::link_features_and_validity`] against `is_valid` plus the features'
+//! minimum (what the environment used to compute with two queries).
 
 mod common;
 
@@ -15,8 +21,8 @@ use common::random_q;
 use nalgebra::Vector3;
 use prophet_safety::features::FEATURE_RANGE;
 use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
-use prophet_safety::{Body, CollisionWorld, LinkFeature, PairDistance, Scene};
-use rand::SeedableRng;
+use prophet_safety::{Body, CollisionWorld, FeatureWarmStart, LinkFeature, PairDistance, Scene};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const TOL: f64 = 1e-9;
@@ -149,4 +155,97 @@ fn a_shorter_feature_range_reports_only_the_obstacles_within_it() {
     let (cases, near) = check_families(Some(0.3), 50);
     assert_eq!(cases, 600);
     assert!(near > 0, "no feature within 0.3 m in {cases} cases");
+}
+
+/// Warm against cold features within this (m, and for the unit directions).
+const WARM_TOL: f64 = 1e-6;
+
+/// Walks `steps` configurations from a random start: each joint moves by at most 0.05 rad (the
+/// environment's default step) per step, and every 60th step jumps to a random configuration.
+fn walk(world: &CollisionWorld, rng: &mut ChaCha8Rng, steps: usize) -> Vec<Vec<f64>> {
+    let (lower, upper) = world.limits();
+    let mut q = random_q(rng, world);
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        if k % 60 == 59 {
+            q = random_q(rng, world);
+        } else {
+            for i in 0..q.len() {
+                let lo = if lower[i].is_finite() {
+                    lower[i]
+                } else {
+                    -10.0
+                };
+                let hi = if upper[i].is_finite() { upper[i] } else { 10.0 };
+                q[i] = (q[i] + rng.random_range(-0.05..=0.05)).clamp(lo, hi);
+            }
+        }
+        out.push(q.clone());
+    }
+    out
+}
+
+#[test]
+fn warm_started_features_and_validity_equal_the_cold_queries_along_random_walks() {
+    let (mut cases, mut near, mut invalid) = (0usize, 0usize, [0usize; 3]);
+    let (mut cold, mut warm_out) = (Vec::new(), Vec::new());
+    let mut max_err: f64 = 0.0;
+    for family in [
+        Family::TableLow,
+        Family::TableMedium,
+        Family::TableHigh,
+        Family::Shelf,
+    ] {
+        for index in 0..3 {
+            let world = world(family, index);
+            let mut rng = ChaCha8Rng::seed_from_u64(7000 + index);
+            let mut warm = FeatureWarmStart::new();
+            for (k, q) in walk(&world, &mut rng, 500).iter().enumerate() {
+                world.link_features_within(q, FEATURE_RANGE, &mut cold);
+                let min = cold
+                    .iter()
+                    .map(|f| f.distance)
+                    .fold(f64::INFINITY, f64::min);
+                // Alternate the two warm entry points; margin 2.5 >= range takes the full
+                // validity search.
+                let m = k % 3;
+                let margin = [0.0, 0.02, 2.5][m];
+                if k % 2 == 0 {
+                    let valid = world.link_features_and_validity(
+                        q,
+                        FEATURE_RANGE,
+                        margin,
+                        &mut warm,
+                        &mut warm_out,
+                    );
+                    let want = min >= margin && world.is_valid(q, margin);
+                    assert_eq!(valid, want, "validity at margin {margin} at {q:?}");
+                    invalid[m] += usize::from(!want);
+                } else {
+                    world.link_features_warm(q, FEATURE_RANGE, &mut warm, &mut warm_out);
+                }
+                assert_eq!(warm_out.len(), cold.len());
+                for (g, w) in warm_out.iter().zip(&cold) {
+                    let name = world.name(g.body);
+                    assert_eq!(g.body, w.body);
+                    assert_eq!(
+                        g.obstacle, w.obstacle,
+                        "nearest obstacle of {name} at {q:?}"
+                    );
+                    let err = (g.distance - w.distance)
+                        .abs()
+                        .max((g.direction - w.direction).norm());
+                    assert!(err <= WARM_TOL, "{name} at {q:?}: warm {g:?}, cold {w:?}");
+                    max_err = max_err.max(err);
+                }
+                cases += 1;
+                near += cold.iter().filter(|f| f.obstacle.is_some()).count();
+            }
+        }
+    }
+    eprintln!("warm vs cold: {cases} configurations, largest difference {max_err:e}");
+    assert_eq!(cases, 6000);
+    assert!(near > cases * 5, "{near} features within range");
+    // Both answers of the validity check occur at each margin.
+    assert!(invalid.iter().all(|&n| n > 0 && n < 1000), "{invalid:?}");
 }
