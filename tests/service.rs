@@ -636,12 +636,18 @@ fn a_trivial_request_comes_back_as_the_certified_one_point_trajectory_at_the_sta
         let text = t.to_json().to_string();
         certifier.certify(&text);
         assert_eq!(prophet_check(&text, &format!("trivial{id}")), 0);
-        let last = &t.points.last().unwrap().positions;
+        let last = t.point(t.points.len() - 1).unwrap().positions;
         assert!(last.iter().zip(&goal).all(|(a, b)| (a - b).abs() < 1e-9));
         if goal == START {
             assert_eq!(t.points.len(), 1);
-            assert_eq!(t.points[0].positions, START.to_vec());
-            assert!(t.points[0].velocities.iter().all(|v| *v == 0.0));
+            let p = t.point(0).unwrap();
+            assert_eq!(p.positions, START.as_slice());
+            assert!(p
+                .velocities
+                .iter()
+                .chain(p.accelerations)
+                .all(|v| *v == 0.0));
+            assert_eq!(p.time_from_start, 0.0);
             assert_eq!(t.duration, 0.0);
             assert_eq!(t.goal_index, 0);
             assert_eq!(t.source, "optimizer");

@@ -132,20 +132,24 @@ pub struct Reply {
 }
 
 /// One point of a [`Trajectory`] (radians, rad/s, rad/s^2, seconds).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Point {
-    pub positions: Vec<f64>,
-    pub velocities: Vec<f64>,
-    pub accelerations: Vec<f64>,
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point<'a> {
+    pub positions: &'a [f64],
+    pub velocities: &'a [f64],
+    pub accelerations: &'a [f64],
     pub time_from_start: f64,
 }
 
-/// A certified, timed trajectory from the service.
+/// A certified, timed trajectory from the service. The points are kept as they came over the
+/// wire (one allocation for all of them, no per-point vectors); [`Trajectory::point`] views
+/// one with `dof` values per field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     pub id: u64,
     pub joint_names: Vec<String>,
-    pub points: Vec<Point>,
+    /// Joints of the arm: the values of each wire point used (those beyond are 0).
+    pub dof: usize,
+    pub points: Vec<TrajectoryPoint>,
     /// Index into the request's goals.
     pub goal_index: usize,
     pub source: String,
@@ -158,20 +162,11 @@ pub struct Trajectory {
 
 impl Trajectory {
     fn from_reply(r: Reply) -> Trajectory {
-        let dof = r.dof;
         Trajectory {
             id: r.id,
             joint_names: r.joint_names,
-            points: r
-                .points
-                .iter()
-                .map(|p| Point {
-                    positions: p.positions[..dof].to_vec(),
-                    velocities: p.velocities[..dof].to_vec(),
-                    accelerations: p.accelerations[..dof].to_vec(),
-                    time_from_start: p.time_from_start,
-                })
-                .collect(),
+            dof: r.dof.min(MAX_DOF),
+            points: r.points,
             goal_index: r.goal_index.unwrap_or(0),
             source: r.source,
             min_clearance: r.min_clearance,
@@ -182,13 +177,30 @@ impl Trajectory {
         }
     }
 
+    /// Point `i` with `dof` values per field; `None` beyond the last.
+    pub fn point(&self, i: usize) -> Option<Point<'_>> {
+        let p = self.points.get(i)?;
+        let dof = self.dof;
+        Some(Point {
+            positions: &p.positions[..dof],
+            velocities: &p.velocities[..dof],
+            accelerations: &p.accelerations[..dof],
+            time_from_start: p.time_from_start,
+        })
+    }
+
+    /// Every point, in order (see [`Trajectory::point`]).
+    pub fn iter(&self) -> impl Iterator<Item = Point<'_>> + '_ {
+        (0..self.points.len()).filter_map(|i| self.point(i))
+    }
+
     /// The trajectory file (`prophet.trajectory/1`) with the report `prophet plan` writes.
     pub fn to_json(&self) -> Value {
         let t = &self.timings;
         json!({
             "format": "prophet.trajectory/1",
             "joint_names": self.joint_names,
-            "points": self.points.iter().map(|p| json!({
+            "points": self.iter().map(|p| json!({
                 "positions": p.positions, "velocities": p.velocities,
                 "accelerations": p.accelerations, "time_from_start": p.time_from_start}))
                 .collect::<Vec<_>>(),
