@@ -68,15 +68,10 @@ impl ServerStats {
 
     /// The counters now.
     pub fn snapshot(&self) -> Stats {
-        let mut sorted = self.latencies.lock().expect("stats lock").0.clone();
-        sorted.sort_by(f64::total_cmp);
-        let pct = |p: f64| -> f64 {
-            if sorted.is_empty() {
-                0.0
-            } else {
-                sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-            }
-        };
+        let mut window = self.latencies.lock().expect("stats lock").0.clone();
+        // The p50, p99 and max of the window as a sort would give them, by selection (O(n)
+        // rather than sorting 4096 samples per stats request).
+        let (p50, p99, max) = percentiles(&mut window);
         Stats {
             requests: self.requests.load(Ordering::Relaxed),
             solved: self.solved.load(Ordering::Relaxed),
@@ -86,10 +81,28 @@ impl ServerStats {
             internal_errors: self.internal_errors.load(Ordering::Relaxed),
             workers: self.workers,
             scenes: self.scenes,
-            latency_p50_us: pct(0.5),
-            latency_p99_us: pct(0.99),
-            latency_max_us: sorted.last().copied().unwrap_or(0.0),
+            latency_p50_us: p50,
+            latency_p99_us: p99,
+            latency_max_us: max,
             uptime_s: self.started.elapsed().as_secs_f64(),
         }
     }
+}
+
+/// The values at ranks `round((n - 1) p)` for p = 0.5 and 0.99, and the largest, of `v` in
+/// ascending order (0 for an empty window); reorders `v`.
+pub fn percentiles(v: &mut [f64]) -> (f64, f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    let rank = |p: f64| ((v.len() - 1) as f64 * p).round() as usize;
+    let (i50, i99) = (rank(0.5), rank(0.99));
+    let (_, &mut p50, upper) = v.select_nth_unstable_by(i50, f64::total_cmp);
+    let (p99, max) = if i99 == i50 {
+        (p50, upper.iter().copied().fold(p50, f64::max))
+    } else {
+        let (_, &mut p99, top) = upper.select_nth_unstable_by(i99 - i50 - 1, f64::total_cmp);
+        (p99, top.iter().copied().fold(p99, f64::max))
+    };
+    (p50, p99, max)
 }
