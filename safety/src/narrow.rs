@@ -343,6 +343,17 @@ fn fallback(pos12: &Pose, g1: &Scaled<'_>, g2: &Scaled<'_>) -> (f64, Vector, Vec
     best
 }
 
+/// The support gap of `a` at `pos1` and `b` at `pos2` along the world unit direction `n` (from
+/// `a` towards `b`): `min_b n.b - max_a n.a`, a lower bound of their signed distance for any
+/// unit `n` (module doc), from two support points.
+pub(crate) fn gap_along(pos1: &Pose, a: &Convex, pos2: &Pose, b: &Convex, n: Vector) -> f64 {
+    let sa = a.support().local_support_point(pos1.rotation.inverse() * n);
+    let sb = b
+        .support()
+        .local_support_point(pos2.rotation.inverse() * -n);
+    n.dot(pos2.transform_point(sb) - pos1.transform_point(sa)) - a.radius - b.radius
+}
+
 /// Signed distance of `a` at `pos1` and `b` at `pos2` (world poses), the witness points and the
 /// unit normal from `a` towards `b` (world frame); `None` when proven farther than `cutoff`.
 /// The distance is the certified lower bound of the module doc.
@@ -785,5 +796,39 @@ mod tests {
             separated > 1000 && inside_slot > 50,
             "{separated} {inside_slot}"
         );
+    }
+
+    #[test]
+    fn the_support_gap_along_any_direction_is_at_most_the_distance_and_meets_it_on_the_normal() {
+        let shapes = [
+            Convex::of(&SharedShape::cuboid(0.2, 0.1, 0.3)).unwrap(),
+            Convex::of(&SharedShape::cylinder(0.2, 0.05)).unwrap(),
+            Convex::of(&SharedShape::capsule_y(0.15, 0.04)).unwrap(),
+            Convex::of(&SharedShape::ball(0.07)).unwrap(),
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..2000 {
+            let a = &shapes[rng.random_range(0..shapes.len())];
+            let b = &shapes[rng.random_range(0..shapes.len())];
+            let rot = |rng: &mut ChaCha8Rng| {
+                parry3d_f64::math::Rot3::from_scaled_axis(
+                    random_dir(rng) * rng.random_range(0.0..3.0),
+                )
+            };
+            let p1 = Pose::from_parts(Vector::ZERO, rot(&mut rng));
+            let p2 = Pose::from_parts(
+                random_dir(&mut rng) * rng.random_range(0.0..1.0),
+                rot(&mut rng),
+            );
+            let h = contact(&p1, a, &p2, b, 10.0, Vector::ZERO).unwrap();
+            let n = random_dir(&mut rng);
+            assert!(gap_along(&p1, a, &p2, b, n) <= h.dist + 1e-9);
+            let on_normal = gap_along(&p1, a, &p2, b, h.n);
+            assert!(
+                on_normal <= h.dist + 1e-9 && on_normal >= h.dist - 1e-6,
+                "{on_normal} {}",
+                h.dist
+            );
+        }
     }
 }

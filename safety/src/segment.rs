@@ -53,7 +53,11 @@
 //! it clear for the rest of the segment, or whose narrow phase finds it beyond its reach over
 //! the rest, needs no further query; a pair whose lower bound alone proves it clear for at least
 //! a quarter of the rest advances on that bound (a horizon from a lower bound of the distance is
-//! as valid as one from the exact distance, only shorter) without a narrow-phase query. The segment is [`SegmentCheck::Safe`] when the earliest
+//! as valid as one from the exact distance, only shorter) without a narrow-phase query. A pair
+//! re-evaluated after a narrow-phase query first tries the support gap along its last normal
+//! (two support points, a lower bound of its distance for any direction, `narrow.rs`) and
+//! advances on it while it is at least three quarters of the last exact gap; otherwise, and
+//! whenever it is within the margin, the narrow phase runs. The segment is [`SegmentCheck::Safe`] when the earliest
 //! horizon reaches 1, and [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance`
 //! (default 1e-6 m) of the margin (every pair is proven on `[0, t_start]`): configurations closer
 //! than `margin + tolerance` are reported unsafe, so the check is conservative by at most
@@ -70,6 +74,7 @@
 
 use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
+use crate::narrow;
 use crate::shape::to_point;
 use crate::world::CollisionWorld;
 use nalgebra::Point3;
@@ -79,6 +84,10 @@ use prophet_ik::Motion;
 /// A pair whose bounding-volume lower bound alone proves it clear for at least this fraction of
 /// the rest of the segment advances on that bound without a narrow-phase query.
 const BOUND_STEP_FRACTION: f64 = 0.25;
+
+/// A pair re-evaluated at a new `t` advances on the support gap along its last normal instead
+/// of a narrow-phase query while that gap is at least this fraction of its last exact gap.
+const REUSE_FRACTION: f64 = 0.75;
 
 /// The end of an unsafe interval is first searched at this many times `interval_resolution`
 /// (see `unsafe_end`).
@@ -168,6 +177,8 @@ struct PairHorizon {
     horizon: f64,
     /// The pair's last normal in the first body's frame (GJK's start at the next query).
     normal: Option<Vector>,
+    /// The pair's distance minus the margin at its last narrow-phase query.
+    gap: f64,
 }
 
 /// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
@@ -372,6 +383,7 @@ impl CollisionWorld {
                         other: None,
                         horizon: 0.0,
                         normal: None,
+                        gap: 0.0,
                     });
                     true
                 },
@@ -384,6 +396,7 @@ impl CollisionWorld {
                 other: Some(j as usize),
                 horizon: 0.0,
                 normal: None,
+                gap: 0.0,
             });
         }
         // Bodies placed (pose, AABB, motion bound) at the current `t`: only those of the pairs
@@ -433,8 +446,49 @@ impl CollisionWorld {
                         continue;
                     }
                 }
-                let cutoff = speed.reach(rest) + margin + tol;
                 let pose = s.poses[p.body];
+                // The support gap along the pair's last normal bounds the distance from below
+                // (`narrow.rs`) at the cost of two support points: while it keeps at least
+                // REUSE_FRACTION of the gap of the last narrow-phase query, the pair advances
+                // on it.
+                if let Some(n) = p.normal {
+                    let n = pose.rotation * n;
+                    let lb = match (p.obstacle, p.other) {
+                        (Some(o), _) => {
+                            self.obstacles[o]
+                                .core
+                                .as_ref()
+                                .map_or(f64::NEG_INFINITY, |core| {
+                                    narrow::gap_along(
+                                        &pose,
+                                        &self.bodies[p.body].convex,
+                                        &self.obstacles[o].world,
+                                        core,
+                                        n,
+                                    )
+                                })
+                        }
+                        (None, Some(j)) => narrow::gap_along(
+                            &pose,
+                            &self.bodies[p.body].convex,
+                            &s.poses[j],
+                            &self.bodies[j].convex,
+                            n,
+                        ),
+                        (None, None) => unreachable!("a pair has an obstacle or a second body"),
+                    };
+                    if lb - margin > tol && lb - margin >= REUSE_FRACTION * p.gap {
+                        let step = speed.step(lb - margin);
+                        p.horizon = if step >= rest {
+                            f64::INFINITY
+                        } else {
+                            t + step
+                        };
+                        next = next.min(p.horizon);
+                        continue;
+                    }
+                }
+                let cutoff = speed.reach(rest) + margin + tol;
                 let guess = p.normal.map(|n| pose.rotation * n);
                 let (hit, owner) = match (p.obstacle, p.other) {
                     (Some(o), _) => (
@@ -467,6 +521,7 @@ impl CollisionWorld {
                     }
                     continue;
                 }
+                p.gap = gap;
                 p.horizon = t + speed.step(gap);
                 next = next.min(p.horizon);
             }
