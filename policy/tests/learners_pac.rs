@@ -231,6 +231,8 @@ fn the_prophet_initialisation_clones_the_demonstrated_actions_and_fits_their_ret
         actor_steps: 1_500,
         critic_steps: 1_500,
         batch_size: 64,
+        // These observations end with state, not a previous action.
+        mask_previous_action: false,
     };
     for algo in Algo::ALL {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -276,6 +278,71 @@ fn the_prophet_initialisation_clones_the_demonstrated_actions_and_fits_their_ret
         // The original set is left alone.
         assert_eq!(tensors(&pac, "actor."), original_before, "{algo}");
     }
+}
+
+#[test]
+fn with_the_previous_action_masked_the_clone_follows_the_state_not_its_last_action() {
+    // Observations (x0, x1, previous action): the expert's action (0.8 x0, -0.5 x1) changes
+    // slowly, so the previous action alone predicts it well on the demonstrations (the copycat
+    // shortcut). Masked, the clone must use x.
+    tch::set_num_threads(1);
+    let learner = LearnerSettings {
+        hidden: vec![64, 64],
+        ..LearnerSettings::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let demos: Vec<Vec<Transition>> = (0..10)
+        .map(|_| {
+            let (mut x0, mut x1): (f32, f32) =
+                (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let mut previous = [0.0f32, 0.0];
+            (0..30)
+                .map(|_| {
+                    x0 = (x0 + rng.random_range(-0.02..0.02)).clamp(-1.0, 1.0);
+                    x1 = (x1 + rng.random_range(-0.02..0.02)).clamp(-1.0, 1.0);
+                    let action = vec![0.8 * x0, -0.5 * x1];
+                    let obs = vec![x0, x1, previous[0], previous[1]];
+                    previous = [action[0], action[1]];
+                    Transition {
+                        obs: obs.clone(),
+                        action,
+                        reward: -1.0,
+                        next_obs: obs,
+                        terminated: false,
+                        reached: false,
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut pac = Pac::new(Algo::Td3, 4, 2, &learner, PacSettings::default(), &mut rng).unwrap();
+    let imitation = ImitationSettings {
+        actor_steps: 2_000,
+        critic_steps: 10,
+        batch_size: 64,
+        mask_previous_action: true,
+    };
+    pac.initialise_prophet(&demos, &imitation, &mut rng)
+        .unwrap();
+    // Fresh states with previous-action inputs that disagree with the state.
+    let mut worst = 0.0f32;
+    for _ in 0..200 {
+        let (x0, x1) = (
+            rng.random_range(-0.9f32..0.9),
+            rng.random_range(-0.9f32..0.9),
+        );
+        let obs = [
+            x0,
+            x1,
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        ];
+        let a = act_one(pac.prophet(), &obs, false, &mut rng);
+        worst = worst
+            .max((a[0] - 0.8 * x0).abs())
+            .max((a[1] + 0.5 * x1).abs());
+    }
+    assert!(worst < 0.2, "worst action error {worst}");
 }
 
 #[test]

@@ -12,6 +12,15 @@
 //! - Then the targets are copied from the online networks, so that RL starts from the fitted
 //!   set on both sides of its TD targets.
 //!
+//! # The copycat problem
+//! The arm environment's observation ends with the previous action (`observation.rs`), and a
+//! demonstration's consecutive actions are nearly equal: a clone fitted on them learns "repeat the
+//! last action" (a tiny loss on the demonstrations), and closed loop it repeats its own first
+//! action (the copycat problem of behaviour cloning with an action history). With
+//! [`ImitationSettings::mask_previous_action`] (default on) the actor's behaviour-cloning inputs
+//! have their last `action_dim` components replaced by uniform noise in [-1, 1] on every step,
+//! so the clone cannot lean on them; the critics see the true observations.
+//!
 //! The losses before and after are measured on every demonstration transition (no gradient),
 //! so a caller (and the tests) can check that the fit took.
 
@@ -31,20 +40,27 @@ use crate::memory::{Batch, Transition};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImitationSettings {
-    /// Behaviour-cloning steps of the actor (default 2,000).
+    /// Behaviour-cloning steps of the actor (default 10,000: cloning the straight-line expert on
+    /// table_medium from 100 of its episodes reached 13 of 60 goals closed loop after 2,000
+    /// steps, 37 of 60 after 10,000, the expert itself about 2 in 3).
     pub actor_steps: usize,
     /// Fitted-return steps of the critics (default 2,000).
     pub critic_steps: usize,
     /// Rows per step, drawn uniformly with replacement (default 256).
     pub batch_size: usize,
+    /// Replace the last `action_dim` observation components (the arm environment's previous
+    /// action) of the actor's inputs by uniform noise in [-1, 1] (default true; see the module
+    /// doc).
+    pub mask_previous_action: bool,
 }
 
 impl Default for ImitationSettings {
     fn default() -> Self {
         ImitationSettings {
-            actor_steps: 2_000,
+            actor_steps: 10_000,
             critic_steps: 2_000,
             batch_size: 256,
+            mask_previous_action: true,
         }
     }
 }
@@ -146,6 +162,14 @@ pub fn initialise_from_demonstrations(
     let mut rows = Batch::with_capacity(all.obs_dim, all.action_dim, settings.batch_size);
     for _ in 0..settings.actor_steps {
         draw(&all, settings.batch_size, rng, &mut rows);
+        if settings.mask_previous_action {
+            let (o, a) = (rows.obs_dim, rows.action_dim);
+            for row in rows.obs.chunks_exact_mut(o) {
+                for v in &mut row[o - a..] {
+                    *v = rng.random_range(-1.0f32..=1.0);
+                }
+            }
+        }
         let b = BatchTensors::from_batch(&rows);
         let loss = (set.deterministic_action(&b.obs) - &b.action)
             .square()

@@ -79,6 +79,9 @@ pub struct TrainArgs {
     /// Expert demonstrations planned for PAC and EDS (0: none).
     #[arg(long, default_value_t = 20)]
     pub demos: usize,
+    /// Behaviour-cloning steps of PAC's prophet actor on the demonstrations.
+    #[arg(long, default_value_t = 10_000)]
+    pub bc_steps: usize,
     /// Generated training scenes of the family (`--scenes FAMILY` only).
     #[arg(long, default_value_t = 100)]
     pub training_scenes: usize,
@@ -469,7 +472,10 @@ mod with_libtorch {
                     let report = p
                         .initialise_prophet(
                             expert_episodes,
-                            &ImitationSettings::default(),
+                            &ImitationSettings {
+                                actor_steps: args.bc_steps,
+                                ..ImitationSettings::default()
+                            },
                             &mut init_rng,
                         )
                         .map_err(|e| failed(e.kind(), &e))?;
