@@ -56,7 +56,7 @@
 //! as valid as one from the exact distance, only shorter) without a narrow-phase query. A pair
 //! re-evaluated after a narrow-phase query first tries the support gap along its last normal
 //! (two support points, a lower bound of its distance for any direction, `narrow.rs`) and
-//! advances on it while it is at least three quarters of the last exact gap; otherwise, and
+//! advances on it while it is at least half the last exact gap; otherwise, and
 //! whenever it is within the margin, the narrow phase runs. The segment is [`SegmentCheck::Safe`] when the earliest
 //! horizon reaches 1, and [`SegmentCheck::Unsafe`] as soon as a pair comes within `tolerance`
 //! (default 1e-6 m) of the margin (every pair is proven on `[0, t_start]`): configurations closer
@@ -87,7 +87,7 @@ const BOUND_STEP_FRACTION: f64 = 0.25;
 
 /// A pair re-evaluated at a new `t` advances on the support gap along its last normal instead
 /// of a narrow-phase query while that gap is at least this fraction of its last exact gap.
-const REUSE_FRACTION: f64 = 0.75;
+const REUSE_FRACTION: f64 = 0.5;
 
 /// The end of an unsafe interval is first searched at this many times `interval_resolution`
 /// (see `unsafe_end`).
