@@ -820,7 +820,7 @@ mod with_training {
             );
             let _ = writeln!(
                 out,
-                "Budget per run{}: {} environment steps, seeds 0..{}, hidden layers {}, {} \
+                "Budget per run{}: {} environment steps, {} seeds from 0, hidden layers {}, {} \
                  warm-up steps of random actions, held-out evaluation every {} steps over {} \
                  deterministic episodes; training on 100 generated `{TRAINING_FAMILY}` scenes \
                  of the run's seed (the trainer's default).\n",
@@ -1032,7 +1032,9 @@ mod with_training {
         let _ = writeln!(
             md,
             "Base learner TD3 (the paper does not name Table 6's). Success: the trained policy \
-             (original actor, deterministic) on {} episodes per level of held-out generated \
+             (the checkpoint's deterministic actor: with PAC the one `prophet train` \
+             deployed, the better of original and prophet alone, ties to the original) on {} \
+             episodes per level of held-out generated \
              scenes (20 scenes, seed + {COMPLEXITY_SEED_OFFSET}) of `table_low`, `table_medium`, \
              `table_high`. Steps to 90 %: the first held-out evaluation of the training run at \
              or above 90 % (mean over the seeds that reached it, their count given; \"not \
@@ -1040,7 +1042,7 @@ mod with_training {
              per thousand steps\", read as the trainer counts them: actor gradient steps of every \
              set (the prophet's included) per thousand environment steps (its summary's \
              `policy_updates_per_1000_steps`; the paper does not define \"effective\"). Mean \
-             ± sample standard deviation over seeds 0..{}.\n",
+             ± sample standard deviation over {} seeds.\n",
             b.complexity_episodes, b.seeds
         );
         let paper_cols = experiment == Experiment::Table6;
