@@ -32,6 +32,15 @@
 //! | evaluation | every 1,000 steps, 20 episodes | every 500 steps, 10 episodes |
 //! | complexity evaluation | 100 episodes per level | 20 per level |
 //!
+//! Duration. Quick, measured (session 3, 2 cores shared, load 8-14): Table 5 31.6 min wall (6.8
+//! CPU-minutes), Table 6 29.8 min wall (about 6 CPU-minutes). Full, estimated from measured CPU
+//! step rates (TD3 PAC+EDS+COR with 256-256 networks: 13 ms of CPU per environment step plus
+//! about 22 s of start-up; the other variants scaled by their quick-run CPU ratios): Table 5
+//! about 16 hours of CPU (15 runs x 300,000 steps), Table 6 about 1.5 hours (12 x 30,000), the
+//! lambda2 ablation about 45 minutes (6 runs), n_f about 65 (9), on an otherwise idle machine,
+//! one run at a time; a loaded
+//! machine multiplies the wall time (3-5x at load 10).
+//!
 //! Training scenes are the `table_medium` family (100 generated scenes of the run's seed, the
 //! trainer's default), and the trainer's evaluation (its `curve.csv`, hence "steps to 90 %") is on
 //! held-out `table_medium` scenes. Obstacle complexity low / medium / high is `table_low` /
@@ -73,7 +82,9 @@ pub struct ExperimentArgs {
     /// Scaled-down budgets (Table 5: 5,000 steps per run and episode bins 1-50, 51-100, 101-200;
     /// the others: 5,000 steps per run; 64-64 networks, 300 warm-up steps, evaluation every 500
     /// steps over 10 episodes, 20 episodes per complexity level): a whole quick table in about
-    /// 30 minutes on 2 cores.
+    /// 30 minutes on 2 cores at load 10 (7 CPU-minutes). Without it, the full budgets (Table 5:
+    /// 300,000 steps per run, 256-256 networks) take an estimated 16 CPU-hours (Table 5) and 1.5
+    /// (Table 6).
     #[arg(long)]
     pub quick: bool,
     /// Folder of the tables, CSVs and PNGs (created if missing).
