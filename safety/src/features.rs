@@ -96,15 +96,7 @@ impl CollisionWorld {
             let mut cands = std::mem::take(&mut s.cands);
             for b in 0..self.bodies.len() {
                 let owner = self.bodies[b].owner;
-                if out.last().map(|f| f.body) != Some(owner) {
-                    out.push(LinkFeature {
-                        body: owner,
-                        distance: range,
-                        direction: Vector3::zeros(),
-                        obstacle: None,
-                    });
-                }
-                let feature = out.last_mut().expect("pushed");
+                let feature = owner_feature(out, owner, range);
                 let start = feature.distance;
                 cands.clear();
                 self.for_obstacles_near(
@@ -195,15 +187,7 @@ impl CollisionWorld {
         let mut cands = std::mem::take(&mut s.cands);
         for b in 0..self.bodies.len() {
             let owner = self.bodies[b].owner;
-            if out.last().map(|f| f.body) != Some(owner) {
-                out.push(LinkFeature {
-                    body: owner,
-                    distance: range,
-                    direction: Vector3::zeros(),
-                    obstacle: None,
-                });
-            }
-            let feature = out.last_mut().expect("pushed");
+            let feature = owner_feature(out, owner, range);
             let excluded = &self.excluded[b];
             let pose = s.poses[b];
             // The remembered pair first, GJK starting along its last normal.
@@ -269,4 +253,18 @@ impl CollisionWorld {
         }
         s.cands = cands;
     }
+}
+
+/// The feature of `owner` at the end of `out`, started at `range` (no obstacle) when the
+/// previous body belonged to another owner: bodies come grouped by owner.
+fn owner_feature(out: &mut Vec<LinkFeature>, owner: Body, range: f64) -> &mut LinkFeature {
+    if out.last().map(|f| f.body) != Some(owner) {
+        out.push(LinkFeature {
+            body: owner,
+            distance: range,
+            direction: Vector3::zeros(),
+            obstacle: None,
+        });
+    }
+    out.last_mut().expect("pushed")
 }
