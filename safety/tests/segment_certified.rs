@@ -45,6 +45,23 @@ struct Tally {
     mesh_unsafe: usize,
 }
 
+impl Tally {
+    /// The counts of several runs added up.
+    fn total(tallies: Vec<Tally>) -> Tally {
+        let mut t = Tally::default();
+        for x in tallies {
+            t.segments += x.segments;
+            t.dense_unsafe += x.dense_unsafe;
+            t.certified_unsafe += x.certified_unsafe;
+            t.misses += x.misses;
+            t.false_alarms += x.false_alarms;
+            t.late_start += x.late_start;
+            t.mesh_unsafe += x.mesh_unsafe;
+        }
+        t
+    }
+}
+
 fn run(seed: u64, scenes: usize, per_scene: usize) -> Tally {
     run_in(seed, scenes, per_scene, |sc| {
         random_world(
@@ -152,15 +169,7 @@ fn certified_segments_never_miss_a_densely_sampled_violation() {
             .collect();
         h.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    let mut t = Tally::default();
-    for x in tallies {
-        t.segments += x.segments;
-        t.dense_unsafe += x.dense_unsafe;
-        t.certified_unsafe += x.certified_unsafe;
-        t.misses += x.misses;
-        t.false_alarms += x.false_alarms;
-        t.late_start += x.late_start;
-    }
+    let t = Tally::total(tallies);
     let dense_safe = t.segments - t.dense_unsafe;
     println!(
         "segments {}, dense-unsafe {}, certified-unsafe {}, misses {}, false alarms {} ({:.2} % of the {} densely safe segments), late interval starts {}",
@@ -202,16 +211,7 @@ fn certified_segments_never_miss_a_densely_sampled_violation_near_non_convex_mes
             .collect();
         h.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    let mut t = Tally::default();
-    for x in tallies {
-        t.segments += x.segments;
-        t.dense_unsafe += x.dense_unsafe;
-        t.certified_unsafe += x.certified_unsafe;
-        t.misses += x.misses;
-        t.false_alarms += x.false_alarms;
-        t.late_start += x.late_start;
-        t.mesh_unsafe += x.mesh_unsafe;
-    }
+    let t = Tally::total(tallies);
     let dense_safe = t.segments - t.dense_unsafe;
     println!(
         "non-convex meshes: segments {}, dense-unsafe {} ({} with a mesh witness), certified-unsafe {}, misses {}, false alarms {} ({:.2} % of the {} densely safe segments), late interval starts {}",
