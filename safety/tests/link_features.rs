@@ -109,16 +109,19 @@ fn compare(
     }
 }
 
+/// The generated families the feature tests run in (three scenes each).
+const FAMILIES: [Family; 4] = [
+    Family::TableLow,
+    Family::TableMedium,
+    Family::TableHigh,
+    Family::Shelf,
+];
+
 fn check_families(range: Option<f64>, per_scene: usize) -> (usize, usize) {
     let (mut cases, mut near) = (0usize, 0usize);
     let mut pairs = Vec::new();
     let mut got = Vec::new();
-    for family in [
-        Family::TableLow,
-        Family::TableMedium,
-        Family::TableHigh,
-        Family::Shelf,
-    ] {
+    for family in FAMILIES {
         for index in 0..3 {
             let world = world(family, index);
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + index);
@@ -190,12 +193,7 @@ fn warm_started_features_and_validity_equal_the_cold_queries_along_random_walks(
     let (mut cases, mut near, mut invalid) = (0usize, 0usize, [0usize; 3]);
     let (mut cold, mut warm_out) = (Vec::new(), Vec::new());
     let mut max_err: f64 = 0.0;
-    for family in [
-        Family::TableLow,
-        Family::TableMedium,
-        Family::TableHigh,
-        Family::Shelf,
-    ] {
+    for family in FAMILIES {
         for index in 0..3 {
             let world = world(family, index);
             let mut rng = ChaCha8Rng::seed_from_u64(7000 + index);
