@@ -124,11 +124,7 @@ pub struct ExperimentArgs {
 
 #[cfg(not(feature = "train"))]
 pub fn run(_args: &ExperimentArgs) -> Result<ExitCode, CliError> {
-    Err(CliError::bad_input(
-        "train_feature_missing",
-        "this prophet was built without training (libtorch); build it with \
-         `source scripts/libtorch.sh && cargo build --release -p prophet --features train`",
-    ))
+    Err(super::train::train_feature_missing())
 }
 
 #[cfg(feature = "train")]

@@ -97,11 +97,17 @@ pub struct TrainArgs {
 
 #[cfg(not(feature = "train"))]
 pub fn run(_args: &TrainArgs) -> Result<ExitCode, CliError> {
-    Err(CliError::bad_input(
+    Err(train_feature_missing())
+}
+
+/// The error of every training subcommand (train, experiment) in a build without libtorch.
+#[cfg(not(feature = "train"))]
+pub fn train_feature_missing() -> CliError {
+    CliError::bad_input(
         "train_feature_missing",
         "this prophet was built without training (libtorch); build it with \
          `source scripts/libtorch.sh && cargo build --release -p prophet --features train`",
-    ))
+    )
 }
 
 #[cfg(feature = "train")]
