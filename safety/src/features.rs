@@ -23,10 +23,14 @@
 //! [`CollisionWorld::link_features_and_validity`] also answers [`CollisionWorld::is_valid`]
 //! from the same placed bodies: the arm-obstacle part from the features (their minimum against
 //! the margin), the self pairs as `is_valid` checks them.
+//!
+//! Both warm entry points test a pair's AABB gap alone before its full lower bound (which is
+//! at least that gap): a pair the gap prunes is one the full bound prunes, so the candidates and
+//! their order are the same, and most of the 100 body-obstacle pairs of a step end there.
 
 use nalgebra::Vector3;
 
-use crate::clearance::{prunable, Scratch};
+use crate::clearance::{aabb_gap, prunable, Scratch};
 use crate::collision_model::Body;
 use crate::shape::to_vector3;
 use crate::world::CollisionWorld;
@@ -168,7 +172,8 @@ impl CollisionWorld {
             }
             !self.self_pairs.iter().any(|&(i, j)| {
                 let (i, j) = (i as usize, j as usize);
-                !prunable(self.self_bound(s, i, j), margin)
+                !prunable(aabb_gap(&s.aabbs[i], &s.aabbs[j]), margin)
+                    && !prunable(self.self_bound(s, i, j), margin)
                     && matches!(self.body_body(i, j, s, margin), Some(h) if h.dist < margin)
             })
         })
@@ -210,8 +215,12 @@ impl CollisionWorld {
             };
             cands.clear();
             let bound = feature.distance;
+            let aabb = s.aabbs[b];
             let mut consider = |o: usize| {
-                if Some(o) != tried {
+                // The AABB gap alone first: the bound is at least the gap, so a pair the gap
+                // prunes is one the bound prunes (same candidates, same keys, fewer
+                // instructions: most pairs end here).
+                if Some(o) != tried && !prunable(aabb_gap(&aabb, &self.obstacles[o].aabb), bound) {
                     let lb = self.obstacle_bound(s, b, o);
                     if !prunable(lb, bound) {
                         cands.push((lb, b as u32, o as u32, false));
