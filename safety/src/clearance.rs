@@ -33,6 +33,7 @@ use parry3d_f64::partitioning::TraversalAction;
 
 use crate::bounds::{closest_on_segment, point_segment, segment_segment, segment_segment_points};
 use crate::collision_model::Body;
+use crate::gjk::WarmStart;
 use crate::narrow;
 use crate::shape::{point_to_vector, to_point, to_pose, to_vector3};
 use crate::world::CollisionWorld;
@@ -229,11 +230,12 @@ impl CollisionWorld {
         o: usize,
         cutoff: f64,
     ) -> Option<Hit> {
-        self.body_obstacle_from(b, pose, o, cutoff, None)
+        self.body_obstacle_from(b, pose, o, cutoff, None, None)
     }
 
     /// [`Self::body_obstacle`] with GJK's starting direction (world frame) when known, for
-    /// instance the pair's normal at a nearby configuration.
+    /// instance the pair's normal at a nearby configuration, and the pair's last simplex
+    /// (`narrow::contact_warm`; convex obstacles only) when kept.
     #[inline]
     pub(crate) fn body_obstacle_from(
         &self,
@@ -242,6 +244,7 @@ impl CollisionWorld {
         o: usize,
         cutoff: f64,
         guess: Option<Vector>,
+        warm: Option<&mut WarmStart>,
     ) -> Option<Hit> {
         let body = &self.bodies[b];
         let obs = &self.obstacles[o];
@@ -254,7 +257,12 @@ impl CollisionWorld {
                 );
                 let c = obs.sphere.0;
                 let guess = guess.unwrap_or_else(|| c - closest_on_segment(c, a, e));
-                narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess)
+                match warm {
+                    Some(w) => {
+                        narrow::contact_warm(pose, &body.convex, &obs.world, core, cutoff, guess, w)
+                    }
+                    None => narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess),
+                }
             }
             // Non-convex mesh: the same narrow phase per triangle (`narrow::contact_mesh`).
             None => match obs.shape.as_trimesh() {
@@ -318,10 +326,11 @@ impl CollisionWorld {
     /// Signed distance of a self pair, if not beyond `cutoff`.
     #[inline]
     pub(crate) fn body_body(&self, i: usize, j: usize, s: &Scratch, cutoff: f64) -> Option<Hit> {
-        self.body_body_from(i, j, s, cutoff, None)
+        self.body_body_from(i, j, s, cutoff, None, None)
     }
 
-    /// [`Self::body_body`] with GJK's starting direction (world frame) when known.
+    /// [`Self::body_body`] with GJK's starting direction (world frame) when known and the
+    /// pair's last simplex when kept (see [`Self::body_obstacle_from`]).
     #[inline]
     pub(crate) fn body_body_from(
         &self,
@@ -330,6 +339,7 @@ impl CollisionWorld {
         s: &Scratch,
         cutoff: f64,
         guess: Option<Vector>,
+        warm: Option<&mut WarmStart>,
     ) -> Option<Hit> {
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
         let guess = guess.unwrap_or_else(|| {
@@ -337,14 +347,25 @@ impl CollisionWorld {
             let (x, y) = segment_segment_points(a1, b1, a2, b2);
             y - x
         });
-        narrow::contact(
-            &s.poses[i],
-            &a.convex,
-            &s.poses[j],
-            &b.convex,
-            cutoff,
-            guess,
-        )
+        match warm {
+            Some(w) => narrow::contact_warm(
+                &s.poses[i],
+                &a.convex,
+                &s.poses[j],
+                &b.convex,
+                cutoff,
+                guess,
+                w,
+            ),
+            None => narrow::contact(
+                &s.poses[i],
+                &a.convex,
+                &s.poses[j],
+                &b.convex,
+                cutoff,
+                guess,
+            ),
+        }
     }
 
     pub(crate) fn witness(&self, a: usize, b: Body, h: &Hit) -> Witness {

@@ -6,6 +6,7 @@ pub mod clearance;
 pub mod collision_model;
 pub mod features;
 pub mod generate;
+mod gjk;
 mod narrow;
 pub mod repair;
 pub mod scene;

@@ -8,7 +8,14 @@
 //! the signed distance of their cores minus the two radii, exactly (Minkowski sums), and GJK on
 //! the cores avoids most of its trouble with round shapes. Convex polyhedra (robot link hulls and
 //! convex obstacle meshes) answer support queries by hill climbing over their vertex adjacency
-//! ([`Hull`]) instead of scanning every vertex.
+//! ([`Hull`]) instead of scanning every vertex, starting from the vertex a cube map of
+//! directions stores for the query's direction.
+//!
+//! # Fast path
+//! [`contact`] first runs prophet's own GJK on the cores (`gjk.rs`): it keeps the support gap of
+//! every direction it tries as a certified lower bound and stops once GJK's upper bound is within
+//! 1e-10 m (plus 1e-10 relative) of it, or once the lower bound exceeds the cutoff. Pairs it does
+//! not decide (intersecting or touching cores, degenerate simplices) go through the path below.
 //!
 //! # The certified bound
 //! For any unit direction `n`, the support gap `-(h_A(n) + h_B(-n))` (`h` the support function,
@@ -37,7 +44,7 @@ use std::cell::Cell;
 use std::sync::Arc;
 
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::math::{Mat3, Pose, Vector};
 use parry3d_f64::partitioning::TraversalAction;
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
@@ -45,6 +52,7 @@ use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap, Tri
 use parry3d_f64::transformation::try_convex_hull;
 
 use crate::clearance::{aabb_gap, prunable, Hit};
+use crate::gjk::{distance as own_gjk, Outcome, WarmStart};
 
 /// GJK restarts while its upper bound exceeds the certified lower bound by more than this (m).
 pub const GAP_TOLERANCE: f64 = 1e-10;
@@ -63,8 +71,33 @@ pub struct Hull {
     adj: Vec<u32>,
     /// Vertices that no hull triangle uses (usually none): compared on every query.
     extra: Vec<u32>,
-    /// The extreme vertex along +x, -x, +y, -y, +z, -z (starting points of the climb).
-    axis: [u32; 6],
+    /// Starting vertices of the climb: for each cell of a cube map over directions
+    /// (`START_CELLS` x `START_CELLS` cells on each of the faces +x, -x, +y, -y, +z, -z), the
+    /// farthest vertex along the cell's centre direction, so that a climb along any direction
+    /// starts at most a cell's width away from its answer.
+    start_map: Vec<u32>,
+}
+
+/// Cells per side of each face of a hull's cube map of starting vertices.
+const START_CELLS: usize = 8;
+
+/// The cube-map cell of a direction: (face, row, column), `None` for a zero or NaN direction.
+#[inline]
+fn start_cell(dir: Vector) -> Option<usize> {
+    let a = dir.abs();
+    let (face, u, v, m) = if a.x >= a.y && a.x >= a.z {
+        (usize::from(dir.x < 0.0), dir.y, dir.z, a.x)
+    } else if a.y >= a.z {
+        (2 + usize::from(dir.y < 0.0), dir.x, dir.z, a.y)
+    } else {
+        (4 + usize::from(dir.z < 0.0), dir.x, dir.y, a.z)
+    };
+    if !(m > 0.0) {
+        return None;
+    }
+    let cell =
+        |x: f64| (((x / m + 1.0) * (0.5 * START_CELLS as f64)) as usize).min(START_CELLS - 1);
+    Some((face * START_CELLS + cell(u)) * START_CELLS + cell(v))
 }
 
 impl Hull {
@@ -99,21 +132,29 @@ impl Hull {
             adj.extend_from_slice(s);
         }
         adj_start.push(adj.len() as u32);
-        let dirs = [
-            Vector::X,
-            -Vector::X,
-            Vector::Y,
-            -Vector::Y,
-            Vector::Z,
-            -Vector::Z,
-        ];
-        let axis = dirs.map(|d| scan(&points, d) as u32);
+        let mut start_map = Vec::with_capacity(6 * START_CELLS * START_CELLS);
+        let centre = |i: usize| -1.0 + (2 * i + 1) as f64 / START_CELLS as f64;
+        for face in 0..6 {
+            let major = if face % 2 == 0 { 1.0 } else { -1.0 };
+            for i in 0..START_CELLS {
+                for j in 0..START_CELLS {
+                    let (u, v) = (centre(i), centre(j));
+                    let d = match face / 2 {
+                        0 => Vector::new(major, u, v),
+                        1 => Vector::new(u, major, v),
+                        _ => Vector::new(u, v, major),
+                    };
+                    debug_assert_eq!(start_cell(d), Some(start_map.len()));
+                    start_map.push(scan(&points, d) as u32);
+                }
+            }
+        }
         Hull {
             points,
             adj_start,
             adj,
             extra,
-            axis,
+            start_map,
         }
     }
 
@@ -123,18 +164,11 @@ impl Hull {
         &self.points
     }
 
-    /// A starting vertex for a climb along `dir`: the extreme vertex of the closest axis.
+    /// A starting vertex for a climb along `dir`: the farthest vertex along the centre of its
+    /// cube-map cell.
     #[inline]
     fn start(&self, dir: Vector) -> u32 {
-        let a = dir.abs();
-        let k = if a.x >= a.y && a.x >= a.z {
-            usize::from(dir.x < 0.0)
-        } else if a.y >= a.z {
-            2 + usize::from(dir.y < 0.0)
-        } else {
-            4 + usize::from(dir.z < 0.0)
-        };
-        self.axis[k]
+        start_cell(dir).map_or(0, |c| self.start_map[c])
     }
 
     /// The vertex farthest along `dir`, climbing from vertex `v`: a vertex none of whose
@@ -170,7 +204,7 @@ impl Hull {
         v
     }
 
-    /// The farthest vertex along `dir` (climbing from the closest axis' extreme vertex).
+    /// The farthest vertex along `dir` (climbing from its cube-map cell's vertex).
     #[cfg(test)]
     pub fn support(&self, dir: Vector) -> Vector {
         self.points[self.climb(dir, self.start(dir)) as usize]
@@ -248,7 +282,7 @@ impl Convex {
 }
 
 /// A support map over a core for one query (the hull remembers its last vertex: consecutive
-/// GJK directions are close, so the climb is short).
+/// GJK directions are often close, so the climb from it is short).
 enum Support<'a> {
     Point,
     Segment(&'a Segment),
@@ -264,9 +298,13 @@ impl SupportMap for Support<'_> {
             Support::Point => Vector::ZERO,
             Support::Segment(s) => s.local_support_point(dir),
             Support::Hull(h, last) => {
+                // From the farther of the last answer and the cube map's vertex (consecutive
+                // GJK directions can differ by a lot).
+                let mapped = h.start(dir);
                 let from = match last.get() {
-                    u32::MAX => h.start(dir),
-                    v => v,
+                    u32::MAX => mapped,
+                    v if h.points[v as usize].dot(dir) > h.points[mapped as usize].dot(dir) => v,
+                    _ => mapped,
                 };
                 let v = h.climb(dir, from);
                 last.set(v);
@@ -378,6 +416,33 @@ pub(crate) fn contact(
         b.radius,
         cutoff,
         guess,
+        None,
+    )
+}
+
+/// [`contact`] warm-started from the pair's last simplex in `warm` (when it holds one; `guess`
+/// otherwise), leaving the new one there. The result is the same certified lower bound
+/// whatever `warm` holds; only the number of GJK iterations depends on it.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn contact_warm(
+    pos1: &Pose,
+    a: &Convex,
+    pos2: &Pose,
+    b: &Convex,
+    cutoff: f64,
+    guess: Vector,
+    warm: &mut WarmStart,
+) -> Option<Hit> {
+    contact_of(
+        pos1,
+        a.support(),
+        a.radius,
+        pos2,
+        b.support(),
+        b.radius,
+        cutoff,
+        guess,
+        Some(warm),
     )
 }
 
@@ -392,18 +457,41 @@ fn contact_of(
     r2: f64,
     cutoff: f64,
     guess: Vector,
+    warm: Option<&mut WarmStart>,
 ) -> Option<Hit> {
     let grow = r1 + r2;
-    // Everything below is in frame 1 scaled by SCALE.
-    let prediction = (cutoff + grow) * SCALE;
-    let (g1, g2) = (Scaled(s1), Scaled(s2));
     let mut pos12 = pos1.inv_mul(pos2);
-    pos12.translation *= SCALE;
-    let mut simplex = VoronoiSimplex::new();
     let dir0 = (pos1.rotation.inverse() * guess)
         .try_normalize()
         .or_else(|| pos12.translation.try_normalize())
         .unwrap_or(Vector::X);
+    // The fast path: prophet's own GJK with the support-gap lower bound (`gjk.rs`) decides
+    // separated pairs and pairs beyond the cutoff; everything else goes on below.
+    match own_gjk(
+        &Mat3::from_quat(pos12.rotation),
+        pos12.translation,
+        &s1,
+        &s2,
+        cutoff + grow,
+        dir0,
+        warm,
+    ) {
+        Outcome::Separated { lb, p1, p2, n } => {
+            return Some(Hit {
+                dist: lb - grow,
+                pa: pos1.transform_point(p1 + n * r1),
+                pb: pos1.transform_point(p2 - n * r2),
+                n: pos1.rotation * n,
+            })
+        }
+        Outcome::Beyond => return None,
+        Outcome::Unresolved => {}
+    }
+    // Everything below is in frame 1 scaled by SCALE.
+    let prediction = (cutoff + grow) * SCALE;
+    let (g1, g2) = (Scaled(s1), Scaled(s2));
+    pos12.translation *= SCALE;
+    let mut simplex = VoronoiSimplex::new();
     simplex.reset(CsoPoint::from_shapes(&pos12, &g1, &g2, dir0));
     let mut res = gjk::closest_points(&pos12, &g1, &g2, prediction, true, &mut simplex);
     if res == GJKResult::Intersection {
@@ -540,6 +628,7 @@ pub(crate) fn contact_mesh(
                 0.0,
                 best,
                 guess,
+                None,
             );
             if let Some(h) = hit {
                 if h.dist < best {

@@ -74,6 +74,7 @@
 
 use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
+use crate::gjk::WarmStart;
 use crate::narrow;
 use crate::shape::to_point;
 use crate::world::CollisionWorld;
@@ -179,6 +180,8 @@ struct PairHorizon {
     normal: Option<Vector>,
     /// The pair's distance minus the margin at its last narrow-phase query.
     gap: f64,
+    /// The pair's last GJK simplex (the next query's start, `gjk.rs`).
+    warm: WarmStart,
 }
 
 /// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
@@ -384,6 +387,7 @@ impl CollisionWorld {
                         horizon: 0.0,
                         normal: None,
                         gap: 0.0,
+                        warm: WarmStart::default(),
                     });
                     true
                 },
@@ -397,6 +401,7 @@ impl CollisionWorld {
                 horizon: 0.0,
                 normal: None,
                 gap: 0.0,
+                warm: WarmStart::default(),
             });
         }
         // Bodies placed (pose, AABB, motion bound) at the current `t`: only those of the pairs
@@ -492,11 +497,11 @@ impl CollisionWorld {
                 let guess = p.normal.map(|n| pose.rotation * n);
                 let (hit, owner) = match (p.obstacle, p.other) {
                     (Some(o), _) => (
-                        self.body_obstacle_from(p.body, &pose, o, cutoff, guess),
+                        self.body_obstacle_from(p.body, &pose, o, cutoff, guess, Some(&mut p.warm)),
                         Body::Obstacle(o),
                     ),
                     (None, Some(j)) => (
-                        self.body_body_from(p.body, j, s, cutoff, guess),
+                        self.body_body_from(p.body, j, s, cutoff, guess, Some(&mut p.warm)),
                         self.bodies[j].owner,
                     ),
                     (None, None) => unreachable!("a pair has an obstacle or a second body"),
