@@ -1,15 +1,24 @@
 //! Service benchmarks across two processes (this one as the clients, a child of it as the
 //! server): round trip of a request that plans nothing (stats) and of a trivial plan (joint goal
-//! equal to the start), the IPC overhead over in-process planning, and throughput.
-//! Percentiles need every sample, so this is a plain harness rather than criterion.
+//! equal to the start), what IPC adds to in-process planning, how the wait strategies of the
+//! two sides compare, and throughput. Percentiles need every sample, so this is a plain harness
+//! rather than criterion.
 //!
 //! ```text
-//! cargo bench -p prophet-ipc --bench service [-- --quick]
+//! cargo bench -p prophet-ipc --bench service [-- --quick] [-- --variants]
 //! ```
+//!
+//! What IPC adds is measured in rounds: each round plans the same near-start joint goals in
+//! process and over IPC, request by request, alternating which of the two goes first, so that
+//! the host's noise hits both alike; the samples of all rounds are pooled. Reported: the p50 of
+//! the per-request difference (the round trip minus the planner's own time inside the server
+//! for that same request) and the difference of the two p50s, with the spread of both over the
+//! rounds.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use prophet_ipc::backoff::BackoffSettings;
 use prophet_ipc::client::{Client, ClientSettings};
 use prophet_ipc::messages::{Goal, Request};
 use prophet_ipc::server::{serve, DefaultPlanners, ServerSettings};
@@ -25,10 +34,28 @@ fn scene_path() -> std::path::PathBuf {
         .join("../scenes/ur10/ur10_table_medium_demo.json")
 }
 
-fn percentiles(mut v: Vec<f64>) -> (f64, f64, f64) {
+/// p50, p99 and max (ranks `round((n - 1) p)` of the sorted samples).
+fn percentiles(v: &[f64]) -> (f64, f64, f64) {
+    let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
     let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
     (at(0.5), at(0.99), v[v.len() - 1])
+}
+
+fn p50(v: &[f64]) -> f64 {
+    percentiles(v).0
+}
+
+/// Smallest, median and largest of per-round values.
+fn spread(v: &[f64]) -> String {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    format!(
+        "{:.1} / {:.1} / {:.1}",
+        v[0],
+        v[(v.len() - 1) / 2],
+        v[v.len() - 1]
+    )
 }
 
 /// The 1-minute load average (`/proc/loadavg`), printed beside every row: wall-clock
@@ -51,22 +78,397 @@ fn near_start(start: &[f64], k: u64) -> Vec<f64> {
     q
 }
 
-fn main() {
-    if let Ok(service) = std::env::var("PROPHET_IPC_BENCH_SERVER") {
-        let workers: usize = std::env::var("PROPHET_IPC_BENCH_WORKERS")
-            .unwrap()
-            .parse()
-            .unwrap();
-        let registry = Arc::new(SceneRegistry::load(&scene_path()).unwrap());
-        let settings = ServerSettings {
+fn near_start_request(start: &[f64], k: u64) -> Request {
+    let mut r = Request::plan(k, SCENE);
+    r.push_goal(Goal::joints(&near_start(start, k)).unwrap());
+    r
+}
+
+/// A server child process (the code of `prophet serve`) on its own service.
+struct ServerProcess {
+    child: std::process::Child,
+    client: ClientSettings,
+}
+
+impl ServerProcess {
+    /// `env`: extra environment of the child (`PROPHET_IPC_BENCH_SERVER_HOT_US`: the workers'
+    /// busy-spin phase).
+    fn spawn(tag: &str, workers: usize, env: &[(&str, String)]) -> ServerProcess {
+        let service = format!("prophet-bench/{}/{tag}", std::process::id());
+        let mut cmd = std::process::Command::new(std::env::current_exe().unwrap());
+        cmd.env("PROPHET_IPC_BENCH_SERVER", &service)
+            .env("PROPHET_IPC_BENCH_WORKERS", workers.to_string());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let child = cmd.spawn().unwrap();
+        let client = ClientSettings {
             service,
-            workers,
             ..Default::default()
         };
-        serve(&settings, registry, Arc::new(DefaultPlanners)).unwrap();
+        Client::connect(client.clone())
+            .unwrap()
+            .stats(0)
+            .expect("server up");
+        ServerProcess { child, client }
+    }
+
+    fn connect(&self, backoff: Option<BackoffSettings>) -> Client {
+        let mut settings = self.client.clone();
+        if let Some(b) = backoff {
+            settings.backoff = b;
+        }
+        Client::connect(settings).unwrap()
+    }
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let _ = self.child.wait();
+    }
+}
+
+fn run_server(service: String) {
+    let var = |k: &str| std::env::var(k).ok().map(|v| v.parse::<u64>().unwrap());
+    let workers = var("PROPHET_IPC_BENCH_WORKERS").unwrap() as usize;
+    let mut settings = ServerSettings {
+        service,
+        workers,
+        ..Default::default()
+    };
+    if let Some(hot) = var("PROPHET_IPC_BENCH_SERVER_HOT_US") {
+        settings.backoff.hot = Duration::from_micros(hot);
+        settings.backoff.spin = settings.backoff.spin.max(settings.backoff.hot);
+    }
+    let registry = Arc::new(SceneRegistry::load(&scene_path()).unwrap());
+    serve(&settings, registry, Arc::new(DefaultPlanners)).unwrap();
+}
+
+/// One near-start request measured both ways.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    /// `Planner::plan` in this process.
+    inproc: f64,
+    /// The IPC round trip.
+    rt: f64,
+    /// The planner's own time inside the server (`timings.total_us`).
+    planner: f64,
+    /// The server's receipt of the request to its send (`timings.server_us`).
+    server: f64,
+}
+
+struct InProcess {
+    scene: Scene,
+    world: CollisionWorld,
+    planner: Planner,
+}
+
+impl InProcess {
+    fn new() -> InProcess {
+        let scene = Scene::from_file(scene_path()).unwrap();
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
+        InProcess {
+            scene,
+            world,
+            planner,
+        }
+    }
+
+    fn plan_us(&self, k: u64) -> f64 {
+        let goal = [SceneGoal {
+            target: GoalTarget::Joints(near_start(&self.scene.start, k)),
+            position_tolerance: 1e-3,
+            orientation_tolerance: 1e-2,
+        }];
+        let t = Instant::now();
+        let res = self
+            .planner
+            .plan(&self.world, &self.scene.start, &goal, self.scene.clearance)
+            .unwrap();
+        let took = us(t.elapsed());
+        assert!(res.trajectory.is_some());
+        took
+    }
+}
+
+fn ipc_plan(c: &mut Client, r: &Request) -> (f64, f64, f64) {
+    let t = Instant::now();
+    let answer = c.plan(r).unwrap();
+    let rt = us(t.elapsed());
+    (rt, answer.timings.total_us, answer.timings.server_us)
+}
+
+/// What IPC adds to in-process planning, in rounds (module doc).
+fn overhead_rounds(c: &mut Client, inproc: &InProcess, rounds: u64, per_round: u64) {
+    let start = inproc.scene.start.clone();
+    let mut all: Vec<Pair> = Vec::new();
+    let (mut round_added, mut round_diff) = (Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let mut this = Vec::new();
+        for k in 0..per_round + 20 {
+            let id = round * 1_000_000 + k;
+            let r = near_start_request(&start, id);
+            let (inp, (rt, planner, server)) = if k % 2 == 0 {
+                let inp = inproc.plan_us(id);
+                (inp, ipc_plan(c, &r))
+            } else {
+                let ipc = ipc_plan(c, &r);
+                (inproc.plan_us(id), ipc)
+            };
+            // The first 20 of a round warm both sides up again.
+            if k >= 20 {
+                this.push(Pair {
+                    inproc: inp,
+                    rt,
+                    planner,
+                    server,
+                });
+            }
+        }
+        let added: Vec<f64> = this.iter().map(|p| p.rt - p.planner).collect();
+        round_added.push(p50(&added));
+        let rts: Vec<f64> = this.iter().map(|p| p.rt).collect();
+        let inps: Vec<f64> = this.iter().map(|p| p.inproc).collect();
+        round_diff.push(p50(&rts) - p50(&inps));
+        all.extend(this);
+    }
+    let col = |f: fn(&Pair) -> f64| all.iter().map(f).collect::<Vec<f64>>();
+    let (i50, i99, _) = percentiles(&col(|p| p.inproc));
+    let (c50, c99, _) = percentiles(&col(|p| p.rt));
+    let (s50, _, _) = percentiles(&col(|p| p.planner));
+    let (a50, a99, _) = percentiles(&col(|p| p.rt - p.planner));
+    let (d50, _, _) = percentiles(&col(|p| p.rt - p.inproc));
+    let (v50, v99, _) = percentiles(&col(|p| p.server - p.planner));
+    let (t50, t99, _) = percentiles(&col(|p| p.rt - p.server));
+    let n = all.len();
+    // Even k: the IPC call came right after an in-process plan; odd k: right after an IPC call.
+    let by_order = |first: usize| {
+        p50(&all
+            .iter()
+            .skip(first)
+            .step_by(2)
+            .map(|p| p.rt - p.planner)
+            .collect::<Vec<f64>>())
+    };
+    println!(
+        "near-start joint goal, {rounds} rounds x {per_round} requests, in process and over IPC interleaved (n = {n} each):"
+    );
+    println!("  in-process Planner::plan p50 {i50:.1} us, p99 {i99:.1} us; over IPC round trip p50 {c50:.1} us, p99 {c99:.1} us; the planner's own time inside the server p50 {s50:.1} us");
+    println!("  IPC ADDS (per request: round trip minus the planner's time in the server) p50 {a50:.1} us, p99 {a99:.1} us; over the rounds p50 min / median / max {} us (target p50 <= 10 us)", spread(&round_added));
+    println!(
+        "  IPC adds (difference of the p50s) {:.1} us; over the rounds min / median / max {} us; per request round trip minus the same goal in process p50 {d50:.1} us",
+        c50 - i50,
+        spread(&round_diff)
+    );
+    println!(
+        "  by what the client did just before: after an in-process plan p50 {:.1} us, after an IPC call p50 {:.1} us",
+        by_order(0),
+        by_order(1)
+    );
+    println!("  of it in the server around the planner (decode, cache, answer) p50 {v50:.1} us, p99 {v99:.1} us; after the server's send (transport, polling, the client's reassembly) p50 {t50:.1} us, p99 {t99:.1} us; load average {}", load());
+}
+
+/// What the client does before each request of a variant (outside the timing).
+#[derive(Debug, Clone, Copy)]
+enum Gap {
+    None,
+    /// Plans the same goal in process.
+    Plan,
+    /// Busy-waits as long as a plan takes (the time without the memory traffic).
+    Wait,
+    /// Writes 4 MB (the caches without the allocator).
+    Sweep,
+    /// Allocates and frees 2,000 small blocks (the allocator without the caches).
+    Frees,
+}
+
+/// The same as [`overhead_rounds`], interleaved by blocks of `block` requests (each side runs
+/// with its own data in the caches, as a loop of only one of them would).
+fn overhead_blocks(c: &mut Client, inproc: &InProcess, rounds: u64, per_round: u64, block: u64) {
+    let start = inproc.scene.start.clone();
+    let (mut inps, mut rts, mut added) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut round_added, mut round_diff) = (Vec::new(), Vec::new());
+    for round in 0..rounds {
+        let (mut ri, mut rr, mut ra) = (Vec::new(), Vec::new(), Vec::new());
+        for b in 0..per_round / block {
+            let ids = (0..block + 5).map(|k| round * 1_000_000 + b * 1000 + k);
+            let mut ipc_block = |rr: &mut Vec<f64>, ra: &mut Vec<f64>| {
+                for (j, id) in ids.clone().enumerate() {
+                    let (rt, planner, _) = ipc_plan(c, &near_start_request(&start, id));
+                    // The first 5 of a block warm its side up.
+                    if j >= 5 {
+                        rr.push(rt);
+                        ra.push(rt - planner);
+                    }
+                }
+            };
+            let inproc_block = |ri: &mut Vec<f64>| {
+                for (j, id) in ids.clone().enumerate() {
+                    let t = inproc.plan_us(id);
+                    if j >= 5 {
+                        ri.push(t);
+                    }
+                }
+            };
+            if b % 2 == 0 {
+                inproc_block(&mut ri);
+                ipc_block(&mut rr, &mut ra);
+            } else {
+                ipc_block(&mut rr, &mut ra);
+                inproc_block(&mut ri);
+            }
+        }
+        round_added.push(p50(&ra));
+        round_diff.push(p50(&rr) - p50(&ri));
+        inps.extend(ri);
+        rts.extend(rr);
+        added.extend(ra);
+    }
+    let (i50, _, _) = percentiles(&inps);
+    let (c50, _, _) = percentiles(&rts);
+    let (a50, a99, _) = percentiles(&added);
+    println!(
+        "near-start joint goal, {rounds} rounds x {per_round} requests, interleaved by blocks of {block} (n = {} each): in-process p50 {i50:.1} us, over IPC p50 {c50:.1} us",
+        inps.len()
+    );
+    println!("  IPC ADDS (per request) p50 {a50:.1} us, p99 {a99:.1} us; over the rounds min / median / max {} us; difference of the p50s {:.1} us, over the rounds {} us; load average {}", spread(&round_added), c50 - i50, spread(&round_diff), load());
+}
+
+/// Compares wait strategies: each variant is a server process and a client, all alive at
+/// once; blocks of requests go to each in turn, so that the host's noise hits all alike.
+fn compare_variants(inproc: &InProcess, rounds: u64, per_block: u64) {
+    let start = &inproc.scene.start;
+    let hot_client = BackoffSettings {
+        hot: Duration::from_micros(100),
+        ..ClientSettings::default().backoff
+    };
+    let hot_server = [("PROPHET_IPC_BENCH_SERVER_HOT_US", "100".to_string())];
+    let servers = [
+        ("2 workers", ServerProcess::spawn("v2", 2, &[])),
+        ("1 worker", ServerProcess::spawn("v1", 1, &[])),
+        (
+            "2 busy-spinning workers (100 us)",
+            ServerProcess::spawn("v2hot", 2, &hot_server),
+        ),
+    ];
+    let mut variants: Vec<(String, Client, Gap)> = Vec::new();
+    for (name, s) in &servers {
+        variants.push((
+            format!("{name}, yield-spinning client"),
+            s.connect(None),
+            Gap::None,
+        ));
+    }
+    variants.push((
+        format!("{}, busy-spinning client (100 us)", servers[0].0),
+        servers[0].1.connect(Some(hot_client)),
+        Gap::None,
+    ));
+    for (name, gap) in [
+        ("plans in process", Gap::Plan),
+        ("busy-waits 35 us", Gap::Wait),
+        ("sweeps 4 MB", Gap::Sweep),
+        ("frees 2,000 small blocks", Gap::Frees),
+    ] {
+        variants.push((
+            format!("{}, client {name} before each request", servers[0].0),
+            servers[0].1.connect(None),
+            gap,
+        ));
+    }
+    let mut sweep = vec![0u64; 1 << 19];
+    let mut added = vec![Vec::new(); variants.len()];
+    let mut after_send = vec![Vec::new(); variants.len()];
+    let mut rounds_p50 = vec![Vec::new(); variants.len()];
+    for round in 0..rounds {
+        for (v, (_, c, gap)) in variants.iter_mut().enumerate() {
+            let mut block = Vec::new();
+            for k in 0..per_block + 10 {
+                match gap {
+                    Gap::None => {}
+                    Gap::Plan => {
+                        inproc.plan_us(k);
+                    }
+                    Gap::Wait => {
+                        let t = Instant::now();
+                        while t.elapsed() < Duration::from_micros(35) {
+                            std::hint::spin_loop();
+                        }
+                    }
+                    Gap::Sweep => {
+                        for (i, x) in sweep.iter_mut().enumerate() {
+                            *x = x.wrapping_add(i as u64);
+                        }
+                        std::hint::black_box(&sweep);
+                    }
+                    Gap::Frees => {
+                        let blocks: Vec<Box<[u64; 6]>> =
+                            (0..2000).map(|i| Box::new([i; 6])).collect();
+                        drop(std::hint::black_box(blocks));
+                    }
+                }
+                let (rt, planner, server) =
+                    ipc_plan(c, &near_start_request(start, round * 1_000_000 + k));
+                // The first 10 of a block wake the (by then sleeping) workers up.
+                if k >= 10 {
+                    block.push(rt - planner);
+                    after_send[v].push(rt - server);
+                }
+            }
+            rounds_p50[v].push(p50(&block));
+            added[v].extend(block);
+        }
+    }
+    println!("wait strategies, near-start joint goal, {rounds} rounds x {per_block} requests each, interleaved by block:");
+    for (v, (name, _, _)) in variants.iter().enumerate() {
+        let (a50, a99, _) = percentiles(&added[v]);
+        let (t50, _, _) = percentiles(&after_send[v]);
+        println!("  {name}: round trip minus the planner p50 {a50:.1} us (rounds min / median / max {}), p99 {a99:.1} us; after the server's send p50 {t50:.1} us", spread(&rounds_p50[v]));
+    }
+    println!("  load average {}", load());
+}
+
+/// `--profile N`: N near-start requests, each after an in-process plan of the same goal, for
+/// instruction and cache-miss counts of either side under callgrind (`--toggle-collect` on
+/// `*Client*call*` for this process; the server, started by hand under callgrind, through
+/// `PROPHET_IPC_BENCH_SERVICE=NAME`, toggled on `*Worker*handle*`).
+fn profile(inproc: &InProcess, n: u64) {
+    let external = std::env::var("PROPHET_IPC_BENCH_SERVICE").ok();
+    let server = external
+        .is_none()
+        .then(|| ServerProcess::spawn("profile", 2, &[]));
+    let mut c = match (&server, external) {
+        (Some(s), _) => s.connect(None),
+        (None, Some(service)) => Client::connect(ClientSettings {
+            service,
+            ..Default::default()
+        })
+        .unwrap(),
+        (None, None) => unreachable!(),
+    };
+    let mut added = Vec::new();
+    for k in 0..n {
+        inproc.plan_us(k);
+        let (rt, planner, _) = ipc_plan(&mut c, &near_start_request(&inproc.scene.start, k));
+        added.push(rt - planner);
+    }
+    println!(
+        "{n} near-start requests after in-process plans: round trip minus the planner p50 {:.1} us",
+        p50(&added)
+    );
+}
+
+fn main() {
+    if let Ok(service) = std::env::var("PROPHET_IPC_BENCH_SERVER") {
+        run_server(service);
         return;
     }
     let quick = std::env::args().any(|a| a == "--quick");
+    let variants = std::env::args().any(|a| a == "--variants");
     let test_mode =
         std::env::args().any(|a| a == "--test") || !std::env::args().any(|a| a == "--bench");
     let n: u64 = if test_mode {
@@ -76,22 +478,26 @@ fn main() {
     } else {
         20_000
     };
-    let scene = Scene::from_file(scene_path()).unwrap();
-    let start = scene.start.clone();
+    let inproc = InProcess::new();
+    let start = inproc.scene.start.clone();
+
+    if let Some(n) = std::env::args()
+        .skip_while(|a| a != "--profile")
+        .nth(1)
+        .and_then(|a| a.parse::<u64>().ok())
+    {
+        profile(&inproc, n);
+        return;
+    }
+    if variants {
+        let (rounds, per_block) = if test_mode { (2, 20) } else { (n / 1000, 500) };
+        compare_variants(&inproc, rounds.max(2), per_block);
+        return;
+    }
 
     for workers in [2usize, 1] {
-        let service = format!("prophet-bench/{}/{workers}", std::process::id());
-        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-            .env("PROPHET_IPC_BENCH_SERVER", &service)
-            .env("PROPHET_IPC_BENCH_WORKERS", workers.to_string())
-            .spawn()
-            .unwrap();
-        let settings = ClientSettings {
-            service: service.clone(),
-            ..Default::default()
-        };
-        let mut c = Client::connect(settings.clone()).unwrap();
-        c.stats(0).expect("server up");
+        let server = ServerProcess::spawn(&workers.to_string(), workers, &[]);
+        let mut c = server.connect(None);
         println!("## {workers} worker(s), load average {}", load());
         if workers == 2 {
             // 1. Round trip of a request that plans nothing.
@@ -105,7 +511,7 @@ fn main() {
                     us(t.elapsed())
                 })
                 .collect();
-            let (p50, p99, max) = percentiles(rt);
+            let (p50, p99, max) = percentiles(&rt);
             println!("stats request round trip: p50 {p50:.1} us, p99 {p99:.1} us, max {max:.0} us (n = {n})");
 
             // 2. Trivial plan: joint goal equal to the start.
@@ -125,90 +531,29 @@ fn main() {
                 }
             }
             let overhead: Vec<f64> = rt.iter().zip(&server_plan).map(|(a, b)| a - b).collect();
-            let (p50, p99, max) = percentiles(rt);
-            let (sp50, _, _) = percentiles(server_plan);
-            let (o50, o99, _) = percentiles(overhead);
-            let (x50, x99, _) = percentiles(transport);
+            let (p50, p99, max) = percentiles(&rt);
+            let (sp50, _, _) = percentiles(&server_plan);
+            let (o50, o99, _) = percentiles(&overhead);
+            let (x50, x99, _) = percentiles(&transport);
             println!("trivial plan round trip: p50 {p50:.1} us, p99 {p99:.1} us, max {max:.0} us (targets p50 <= 10 us, p99 <= 50 us); planner inside the server p50 {sp50:.1} us; round trip minus planner p50 {o50:.1} us, p99 {o99:.1} us; round trip minus in-server time (transport and polling) p50 {x50:.1} us, p99 {x99:.1} us; load average {}", load());
 
-            // 3. IPC vs in-process planning of the same near-start joint goals.
-            let world = CollisionWorld::from_scene(&scene).unwrap();
-            let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
-            // Interleaved, so that the machine's load hits both alike.
-            let m = n.min(10_000);
-            let mut inproc = Vec::new();
-            let mut ipc = Vec::new();
-            let mut in_server = Vec::new();
-            let mut server_overhead = Vec::new();
-            let mut transport = Vec::new();
-            for k in 0..m {
-                let goal = [SceneGoal {
-                    target: GoalTarget::Joints(near_start(&start, k)),
-                    position_tolerance: 1e-3,
-                    orientation_tolerance: 1e-2,
-                }];
-                let t = Instant::now();
-                let res = planner
-                    .plan(&world, &start, &goal, scene.clearance)
-                    .unwrap();
-                inproc.push(us(t.elapsed()));
-                assert!(res.trajectory.is_some());
-                let mut r = Request::plan(k, SCENE);
-                r.push_goal(Goal::joints(&near_start(&start, k)).unwrap());
-                let t = Instant::now();
-                let answer = c.plan(&r).unwrap();
-                let rt = us(t.elapsed());
-                ipc.push(rt);
-                in_server.push(answer.timings.total_us);
-                server_overhead.push(answer.timings.server_us - answer.timings.total_us);
-                transport.push(rt - answer.timings.server_us);
-            }
-            // The same requests from a client that busy-spins for its first 200 us of
-            // waiting instead of yielding (BackoffSettings::hot), interleaved with the default.
-            let mut hot_client = Client::connect(ClientSettings {
-                backoff: prophet_ipc::backoff::BackoffSettings {
-                    hot: Duration::from_micros(200),
-                    ..settings.backoff
-                },
-                ..settings.clone()
-            })
-            .unwrap();
-            let (mut cold, mut hot) = (Vec::new(), Vec::new());
-            for k in 0..m {
-                let mut r = Request::plan(k, SCENE);
-                r.push_goal(Goal::joints(&near_start(&start, k)).unwrap());
-                for (client, out) in [(&mut c, &mut cold), (&mut hot_client, &mut hot)] {
-                    let t = Instant::now();
-                    let answer = client.plan(&r).unwrap();
-                    out.push(us(t.elapsed()) - answer.timings.total_us);
-                }
-            }
-            let (h50, h99, _) = percentiles(hot);
-            let (y50, y99, _) = percentiles(cold);
-            println!("near-start round trip minus the planner, yield-spinning client p50 {y50:.1} us, p99 {y99:.1} us; busy-spinning client (200 us) p50 {h50:.1} us, p99 {h99:.1} us; load average {}", load());
-            drop(hot_client);
-            let (i50, i99, _) = percentiles(inproc);
-            let (c50, c99, _) = percentiles(ipc.clone());
-            let added: Vec<f64> = ipc.iter().zip(&in_server).map(|(a, b)| a - b).collect();
-            let (s50, _, _) = percentiles(in_server);
-            let (a50, a99, _) = percentiles(added);
-            let (v50, v99, _) = percentiles(server_overhead);
-            let (t50, t99, _) = percentiles(transport);
-            println!("near-start joint goal: in-process p50 {i50:.1} us, p99 {i99:.1} us; over IPC p50 {c50:.1} us, p99 {c99:.1} us; IPC adds {:.1} us at p50 (target <= 10 us); the planner's own time inside the server p50 {s50:.1} us; round trip minus that, p50 {a50:.1} us, p99 {a99:.1} us (in the server around the planner p50 {v50:.1} us, p99 {v99:.1} us; after the server's first send: transport, polling, the client's reassembly, p50 {t50:.1} us, p99 {t99:.1} us); load average {}", c50 - i50, load());
+            // 3. What IPC adds to in-process planning of the same near-start joint goals.
+            let (rounds, per_round) = if test_mode { (2, 50) } else { (20, n / 20) };
+            overhead_rounds(&mut c, &inproc, rounds, per_round);
+            overhead_blocks(&mut c, &inproc, rounds, per_round, 50);
         }
         // 4. Throughput: 4 client threads, each its own client port, near-start goals.
         let per = if test_mode { 50 } else { n / 4 };
         let t0 = Instant::now();
         let threads: Vec<_> = (0..4u64)
             .map(|k| {
-                let settings = settings.clone();
+                let settings = server.client.clone();
                 let start = start.clone();
                 std::thread::spawn(move || {
                     let mut c = Client::connect(settings).unwrap();
                     for i in 0..per {
-                        let mut r = Request::plan(k * 1_000_000 + i, SCENE);
-                        r.push_goal(Goal::joints(&near_start(&start, i)).unwrap());
-                        c.plan(&r).unwrap();
+                        c.plan(&near_start_request(&start, k * 1_000_000 + i))
+                            .unwrap();
                     }
                 })
             })
@@ -228,9 +573,5 @@ fn main() {
             s.latency_p99_us,
             s.requests.min(4096)
         );
-        let _ = std::process::Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status();
-        child.wait().unwrap();
     }
 }
