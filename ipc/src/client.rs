@@ -227,6 +227,12 @@ pub struct Client {
     port: Port<Svc, Request, (), Response, ()>,
     _service: PlanService<Svc>,
     node: Node<Svc>,
+    /// The buffer the next answer's points are assembled in. It is allocated after the
+    /// request is sent, while the server works on it, not once the answer is there: a large
+    /// allocation after the caller freed many small blocks makes glibc merge them all first
+    /// (`malloc_consolidate`), which took a few microseconds off the round trip after an
+    /// in-process plan (docs/PERFORMANCE.md, service section).
+    spare: Vec<TrajectoryPoint>,
 }
 
 impl std::fmt::Debug for Client {
@@ -259,6 +265,7 @@ impl Client {
             port,
             _service: service,
             node,
+            spare: Vec::new(),
         })
     }
 
@@ -324,6 +331,9 @@ impl Client {
                 })?;
             if pending.number_of_server_connections() > 0 {
                 server_seen = true;
+                if self.spare.capacity() < POINTS_PER_CHUNK {
+                    self.spare = Vec::with_capacity(POINTS_PER_CHUNK);
+                }
                 let mut backoff = Backoff::new(self.settings.backoff);
                 let mut answer: Option<Assembly> = None;
                 let mut last_cleanup = Instant::now();
@@ -337,7 +347,7 @@ impl Client {
                         let r: &Response = resp.payload();
                         let done = match &mut answer {
                             None => {
-                                let a = Assembly::first(id, r)?;
+                                let a = Assembly::first(id, r, &mut self.spare)?;
                                 let done = a.is_complete();
                                 answer = Some(a);
                                 done
@@ -403,8 +413,23 @@ struct Assembly {
 }
 
 impl Assembly {
-    fn first(id: u64, r: &Response) -> Result<Assembly, ClientError> {
+    /// The answer started from its first chunk; its points go into `spare` (taken when the
+    /// answer has points).
+    fn first(
+        id: u64,
+        r: &Response,
+        spare: &mut Vec<TrajectoryPoint>,
+    ) -> Result<Assembly, ClientError> {
         check_chunk(id, r)?;
+        let n = r.point_count as usize;
+        let points = if n == 0 {
+            Vec::new()
+        } else {
+            let mut points = std::mem::take(spare);
+            points.clear();
+            points.resize(n, TrajectoryPoint::ZERO);
+            points
+        };
         let status = Status::from_u32(r.status)
             .ok_or_else(|| protocol(id, format!("unknown status {}", r.status)))?;
         let dof = r.dof as usize;
@@ -426,7 +451,7 @@ impl Assembly {
                     .map(|n| read_str(n).unwrap_or("").to_string())
                     .collect(),
                 dof,
-                points: vec![TrajectoryPoint::ZERO; r.point_count as usize],
+                points,
             },
             chunk_count: r.chunk_count as usize,
             seen: 0,
