@@ -58,13 +58,12 @@ pub(crate) enum Outcome {
     Unresolved,
 }
 
-/// A vertex of the simplex: `w = b - a` with its support points on A and B (frame 1), and the
-/// point on B in B's own frame.
+/// A vertex of the simplex: `w = b - a` with its support point `a` on A (frame 1) and the
+/// support point on B in B's own frame (`b = a + w` in frame 1).
 #[derive(Debug, Clone, Copy)]
 struct Vert {
     w: Vector,
     a: Vector,
-    b: Vector,
     b_local: Vector,
 }
 
@@ -133,7 +132,6 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
         Vert {
             w: b - a,
             a,
-            b,
             b_local,
         }
     };
@@ -149,7 +147,6 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
                 Vert {
                     w: b - w.a[k],
                     a: w.a[k],
-                    b,
                     b_local: w.b[k],
                 }
             };
@@ -160,7 +157,7 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
             len = w.len;
             v = simplex[0].w;
             if len > 1 {
-                let Some((point, n_used)) = reduce(&mut simplex, &mut bary, len) else {
+                let Some((point, n_used)) = reduce(&mut simplex, &mut bary, len, false) else {
                     return (Outcome::Unresolved, simplex, 0);
                 };
                 (v, len) = (point, n_used);
@@ -218,7 +215,7 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
         }
         simplex[len] = new;
         len += 1;
-        let Some((point, n_used)) = reduce(&mut simplex, &mut bary, len) else {
+        let Some((point, n_used)) = reduce(&mut simplex, &mut bary, len, true) else {
             return (Outcome::Unresolved, simplex, 0);
         };
         len = n_used;
@@ -235,23 +232,29 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
 /// The separated outcome from the simplex carrying `v` (barycentric `bary`).
 #[inline]
 fn separated(simplex: &[Vert], bary: &[f64], lb: f64, v: Vector, ub: f64) -> Outcome {
-    let (mut p1, mut p2) = (Vector::ZERO, Vector::ZERO);
+    let mut p1 = Vector::ZERO;
     for (s, &l) in simplex.iter().zip(bary) {
         p1 += s.a * l;
-        p2 += s.b * l;
     }
     Outcome::Separated {
         lb,
         p1,
-        p2,
+        p2: p1 + v,
         n: v / ub,
     }
 }
 
 /// The closest point to the origin of the simplex `s[..len]`; keeps only the vertices that
 /// carry it (in `s[..k]`, barycentric coordinates in `bary[..k]`) and returns it with `k`.
-/// `None` when the origin is inside a (non-flat) tetrahedron.
-fn reduce(s: &mut [Vert; 4], bary: &mut [f64; 4], len: usize) -> Option<(Vector, usize)> {
+/// `None` when the origin is inside a (non-flat) tetrahedron. `grown`: `s[len - 1]` was just
+/// added to a simplex whose closest point `v` it improves on (`w . v < v . v`), so the answer
+/// is not on the old face (see [`tetrahedron`]).
+fn reduce(
+    s: &mut [Vert; 4],
+    bary: &mut [f64; 4],
+    len: usize,
+    grown: bool,
+) -> Option<(Vector, usize)> {
     let mut lambda = [0.0f64; 4];
     match len {
         2 => {
@@ -262,7 +265,7 @@ fn reduce(s: &mut [Vert; 4], bary: &mut [f64; 4], len: usize) -> Option<(Vector,
             let l = triangle(s[0].w, s[1].w, s[2].w);
             lambda[..3].copy_from_slice(&l);
         }
-        4 => lambda = tetrahedron(s[0].w, s[1].w, s[2].w, s[3].w)?,
+        4 => lambda = tetrahedron(s[0].w, s[1].w, s[2].w, s[3].w, grown)?,
         _ => unreachable!("a simplex has 2 to 4 vertices here"),
     }
     let mut k = 0;
@@ -270,7 +273,9 @@ fn reduce(s: &mut [Vert; 4], bary: &mut [f64; 4], len: usize) -> Option<(Vector,
     for i in 0..len {
         if lambda[i] > 0.0 {
             point += s[i].w * lambda[i];
-            s[k] = s[i];
+            if k != i {
+                s[k] = s[i];
+            }
             bary[k] = lambda[i];
             k += 1;
         }
@@ -355,8 +360,17 @@ fn triangle(a: Vector, b: Vector, c: Vector) -> [f64; 3] {
 
 /// Barycentric coordinates of the point of tetrahedron `p0 p1 p2 p3` closest to the origin,
 /// `None` when the origin is inside it (or on its boundary). A flat tetrahedron is handled as
-/// its four faces.
-fn tetrahedron(p0: Vector, p1: Vector, p2: Vector, p3: Vector) -> Option<[f64; 4]> {
+/// its four faces. `skip_old_face`: `p3` was added to the triangle `p0 p1 p2` whose closest
+/// point `v` (interior: GJK kept all three) it improves on, `p3 . v < v . v`; the origin and
+/// `p3` are then on the same side of that triangle's plane (normal along `v`, offset `|v|`), so
+/// the face is neither separating nor closer than `|v|`, and is not tested.
+fn tetrahedron(
+    p0: Vector,
+    p1: Vector,
+    p2: Vector,
+    p3: Vector,
+    skip_old_face: bool,
+) -> Option<[f64; 4]> {
     let p = [p0, p1, p2, p3];
     let vol = (p1 - p0).dot((p2 - p0).cross(p3 - p0));
     let scale = (p1 - p0)
@@ -372,7 +386,8 @@ fn tetrahedron(p0: Vector, p1: Vector, p2: Vector, p3: Vector) -> Option<[f64; 4
     ];
     let mut best: Option<[f64; 4]> = None;
     let mut best_d = f64::INFINITY;
-    for (f, opp) in FACES {
+    for (f, opp) in FACES.iter().skip(usize::from(skip_old_face && !flat)) {
+        let (f, opp) = (*f, *opp);
         let (a, b, c) = (p[f[0]], p[f[1]], p[f[2]]);
         if !flat {
             let n = (b - a).cross(c - a);
@@ -506,6 +521,41 @@ mod tests {
     }
 
     #[test]
+    fn skipping_the_old_face_of_a_grown_tetrahedron_changes_nothing() {
+        let mut rng = ChaCha8Rng::seed_from_u64(24);
+        let mut tested = 0;
+        while tested < 5_000 {
+            let p: Vec<Vector> = (0..4)
+                .map(|_| {
+                    Vector::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    )
+                })
+                .collect();
+            // The precondition: the triangle's closest point is interior and p3 improves on it.
+            let l = triangle(p[0], p[1], p[2]);
+            let v = p[0] * l[0] + p[1] * l[1] + p[2] * l[2];
+            if l.iter().any(|&x| x <= 0.0) || p[3].dot(v) >= v.dot(v) {
+                continue;
+            }
+            tested += 1;
+            let full = tetrahedron(p[0], p[1], p[2], p[3], false);
+            let skipped = tetrahedron(p[0], p[1], p[2], p[3], true);
+            match (full, skipped) {
+                (None, None) => {}
+                (Some(a), Some(b)) => {
+                    let pa = p.iter().zip(&a).fold(Vector::ZERO, |x, (q, &w)| x + *q * w);
+                    let pb = p.iter().zip(&b).fold(Vector::ZERO, |x, (q, &w)| x + *q * w);
+                    assert!((pa - pb).length() <= 1e-12, "{pa:?} {pb:?}");
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+
+    #[test]
     fn the_closest_point_of_a_segment_a_triangle_and_a_tetrahedron_is_optimal() {
         let mut rng = ChaCha8Rng::seed_from_u64(23);
         let mut inside = 0;
@@ -521,7 +571,7 @@ mod tests {
                 .collect();
             assert_closest(&p[..2], &segment(p[0], p[1]));
             assert_closest(&p[..3], &triangle(p[0], p[1], p[2]));
-            match tetrahedron(p[0], p[1], p[2], p[3]) {
+            match tetrahedron(p[0], p[1], p[2], p[3], false) {
                 Some(l) => assert_closest(&p, &l),
                 None => {
                     // The origin is inside: the four tetrahedra it cuts off have the sign of

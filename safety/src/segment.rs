@@ -67,10 +67,10 @@
 //! `t_end` of the unsafe interval (a report for people, not part of the certificate) is a
 //! sampled `t` where the configuration is valid again with the sample before it (at
 //! `interval_resolution`) invalid: found by galloping forward from `t_start` (steps of ten times
-//! `interval_resolution`, doubling), then refining the last step at ten times and at one time
-//! `interval_resolution`; samples that the motion bound proves still too close are skipped
-//! without a query, with the same result. A valid window shorter than a step may be stepped
-//! over, so the reported interval can be larger than the first unsafe interval, never shorter.
+//! `interval_resolution`, doubling; samples that the motion bound proves still too close are
+//! skipped without a query), then bisecting the last step down to `interval_resolution`. A
+//! valid window shorter than a step may be stepped over, so the reported interval can be larger
+//! than the first unsafe interval, never shorter.
 
 use crate::clearance::{Scratch, Violation, Witness};
 use crate::collision_model::Body;
@@ -570,12 +570,14 @@ impl CollisionWorld {
     }
 
     /// The end of the unsafe interval that starts at `t0`: a sampled `t > t0` where the
-    /// configuration is valid again, the sample before it (at `interval_resolution`) being
+    /// configuration is valid again, a sample less than `interval_resolution` before it being
     /// invalid; 1 if no sample is valid. Samples gallop forward from `t0` with steps of
     /// `COARSE * interval_resolution` doubling after each invalid sample, up to the first valid
-    /// one; the last galloping step is then sampled at `COARSE * interval_resolution`, and the
-    /// last of those steps at `interval_resolution`. A valid window shorter than a step can be
-    /// stepped over (the reported interval then covers it: larger, never shorter).
+    /// one; the last galloping step (invalid start, valid end) is then bisected down to
+    /// `interval_resolution`, keeping an invalid sample below and a valid one above. A valid
+    /// window shorter than a step can be stepped over, and the bisection may end at a later
+    /// invalid-to-valid change than the first within its step (the reported interval then
+    /// covers the valid window: larger, never shorter).
     fn unsafe_end(
         &self,
         s: &mut Scratch,
@@ -592,17 +594,61 @@ impl CollisionWorld {
                 .first_valid(s, qa, qb, t0, 1.0, fine, false, margin)
                 .map_or(1.0, |(_, t)| t);
         }
-        let Some((lo, hi)) = self.first_valid(s, qa, qb, t0, 1.0, coarse, true, margin) else {
+        let Some((mut lo, mut hi)) = self.first_valid(s, qa, qb, t0, 1.0, coarse, true, margin)
+        else {
             return 1.0;
         };
-        let (lo, hi) = if hi - lo > coarse {
-            self.first_valid(s, qa, qb, lo, hi, coarse, false, margin)
-                .unwrap_or((lo, hi))
-        } else {
-            (lo, hi)
-        };
-        self.first_valid(s, qa, qb, lo, hi, fine, false, margin)
-            .map_or(hi, |(_, t)| t)
+        let mut prev = None;
+        while hi - lo > fine {
+            let mid = 0.5 * (lo + hi);
+            match self.violation_at(s, qa, qb, mid, margin, prev) {
+                Some(v) => {
+                    lo = mid;
+                    prev = Some(v);
+                }
+                None => hi = mid,
+            }
+        }
+        hi
+    }
+
+    /// The first checked pair closer than `margin` at `t` of the segment, `None` when the
+    /// configuration there is valid. `prev` (a pair that was too close at a nearby sample,
+    /// usually still is) is checked first with only its two bodies placed; every body is
+    /// placed otherwise.
+    #[allow(clippy::too_many_arguments)]
+    fn violation_at(
+        &self,
+        s: &mut Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        t: f64,
+        margin: f64,
+        prev: Option<Violation>,
+    ) -> Option<Violation> {
+        for k in 0..qa.len() {
+            s.q[k] = qa[k] + t * (qb[k] - qa[k]);
+        }
+        self.chain.joint_frames_into(&s.q, &mut s.joints);
+        if let Some(v) = prev {
+            for bi in std::iter::once(v.body).chain(v.other_body) {
+                self.place_body(bi, s);
+            }
+            let hit = match v.other_body {
+                Some(j) => self.body_body(v.body, j, s, margin),
+                None => match v.other {
+                    Body::Obstacle(o) => self.body_obstacle(v.body, &s.poses[v.body], o, margin),
+                    _ => None,
+                },
+            };
+            if let Some(hit) = hit.filter(|h| h.dist < margin) {
+                return Some(Violation { hit, ..v });
+            }
+        }
+        for bi in 0..self.bodies.len() {
+            self.place_body(bi, s);
+        }
+        self.first_violation(s, margin)
     }
 
     /// The first sample `t` in `(from, to]` where the configuration is valid, with the sample
@@ -640,28 +686,7 @@ impl CollisionWorld {
             if t < invalid_before {
                 continue;
             }
-            for k in 0..qa.len() {
-                s.q[k] = qa[k] + t * (qb[k] - qa[k]);
-            }
-            let q = std::mem::take(&mut s.q);
-            self.place_bodies(&q, s);
-            s.q = q;
-            // The pair that was too close at the previous sample usually still is: check it
-            // first (any pair closer than the margin makes the sample invalid).
-            let again = prev.and_then(|v: Violation| {
-                let hit = match v.other_body {
-                    Some(j) => self.body_body(v.body, j, s, margin),
-                    None => match v.other {
-                        Body::Obstacle(o) => {
-                            self.body_obstacle(v.body, &s.poses[v.body], o, margin)
-                        }
-                        _ => None,
-                    },
-                };
-                hit.filter(|h| h.dist < margin)
-                    .map(|hit| Violation { hit, ..v })
-            });
-            let Some(v) = again.or_else(|| self.first_violation(s, margin)) else {
+            let Some(v) = self.violation_at(s, qa, qb, t, margin, prev) else {
                 return Some((before, t));
             };
             prev = Some(v);

@@ -1,0 +1,97 @@
+//! Fixed-count runs of the UR10 repair benchmark's eight cases, for instruction counts under
+//! callgrind and per-case times: `valgrind --tool=callgrind
+//! target/release/examples/repair_profile 2` (every case repaired twice; the difference of the
+//! counts of 2 and 1 rounds is one round of the eight repairs). The cases are the ones of
+//! `benches/repair.rs` ("ur10 20-waypoint window"): the same seeds, scenes and paths. The time
+//! budget is 1,000 s instead of 1 s so that the repairs do the same work under callgrind (about
+//! 50 times slower) as at full speed, where none comes near 1 s.
+
+use std::time::Instant;
+
+use prophet_safety::repair::{repair, RepairSettings, RepairStatus};
+use rand::{Rng, SeedableRng};
+
+#[allow(dead_code, unused_imports)]
+#[path = "../tests/repair_ur10.rs"]
+mod repair_ur10;
+
+/// A 20-waypoint straight UR10 path (0.05 rad largest joint motion per segment) that is unsafe
+/// (as `benches/repair.rs`).
+fn ur10_case(seed: u64) -> (prophet_safety::CollisionWorld, Vec<Vec<f64>>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let world = repair_ur10::scene(&mut rng, seed, 2 + (seed as usize) % 4);
+    loop {
+        let a = repair_ur10::free_configuration(&mut rng, &world).expect("free configuration");
+        let direction: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let largest = direction.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let path: Vec<Vec<f64>> = (0..20)
+            .map(|i| {
+                let s = 0.05 * i as f64 / largest;
+                a.iter().zip(&direction).map(|(x, d)| x + s * d).collect()
+            })
+            .collect();
+        let (lower, upper) = world.limits();
+        let b = &path[19];
+        if (0..6).any(|j| b[j] < lower[j] || b[j] > upper[j])
+            || world.clearance(b).distance < 0.015
+            || world
+                .segment_is_safe(&path[0], b, repair_ur10::MARGIN)
+                .is_safe()
+        {
+            continue;
+        }
+        return (world, path);
+    }
+}
+
+fn main() {
+    let rounds: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let settings = RepairSettings {
+        window_padding: 19,
+        max_time: std::time::Duration::from_secs(1000),
+        ..RepairSettings::default()
+    };
+    let mut cases = Vec::new();
+    let mut seed = 0;
+    while cases.len() < 8 {
+        seed += 1;
+        let (world, path) = ur10_case(seed);
+        let result = repair(&world, &path, repair_ur10::MARGIN, &settings).expect("repair");
+        if result.status == RepairStatus::Repaired {
+            cases.push((seed, world, path));
+        }
+    }
+    let mut times = vec![Vec::new(); cases.len()];
+    for _ in 1..rounds {
+        for (k, (_, world, path)) in cases.iter().enumerate() {
+            let start = Instant::now();
+            let result = repair(world, path, repair_ur10::MARGIN, &settings).expect("repair");
+            times[k].push(start.elapsed().as_secs_f64() * 1e3);
+            assert_eq!(result.status, RepairStatus::Repaired);
+        }
+    }
+    for (k, (seed, _, _)) in cases.iter().enumerate() {
+        let mut t = times[k].clone();
+        t.sort_by(f64::total_cmp);
+        let median = t.get(t.len() / 2).copied().unwrap_or(f64::NAN);
+        println!("case seed {seed}: median {median:.3} ms over {} runs", t.len());
+    }
+    let mut medians: Vec<f64> = times
+        .iter()
+        .filter_map(|t| {
+            let mut t = t.clone();
+            t.sort_by(f64::total_cmp);
+            t.get(t.len() / 2).copied()
+        })
+        .collect();
+    medians.sort_by(f64::total_cmp);
+    if medians.len() == 8 {
+        println!(
+            "median over the eight cases (mean of the 4th and 5th): {:.3} ms",
+            0.5 * (medians[3] + medians[4])
+        );
+    }
+}
