@@ -24,11 +24,20 @@
 //! from the same placed bodies: the arm-obstacle part from the features (their minimum against
 //! the margin), the self pairs as `is_valid` checks them.
 //!
+//! A body that is its owner's only body and did not move since the last warm query (the
+//! robot's base link; any link whose joints all stayed put) gets its remembered feature back
+//! when the obstacles are the same shapes at the same poses, bit for bit ([`Unmoved`]): one
+//! narrow phase fewer per step.
+//!
 //! Both warm entry points test a pair's AABB gap alone before its full lower bound (which is
 //! at least that gap): a pair the gap prunes is one the full bound prunes, so the candidates and
 //! their order are the same, and most of the 100 body-obstacle pairs of a step end there.
 
+use std::sync::Arc;
+
 use nalgebra::Vector3;
+use parry3d_f64::math::Pose;
+use parry3d_f64::shape::SharedShape;
 
 use crate::clearance::{aabb_gap, prunable, Scratch};
 use crate::collision_model::Body;
@@ -38,11 +47,16 @@ use crate::world::CollisionWorld;
 /// Up to this many obstacles, candidates come from a linear scan of their bounds, not the BVH.
 const LINEAR_SCAN: usize = 64;
 
-/// Per body: the obstacle that was closest at the last warm query. Only a hint: a stale or
-/// foreign one (another world, moved obstacles) costs time, never correctness.
+/// Per body: the obstacle that was closest at the last warm query (only a hint: a stale or
+/// foreign one, from another world or before obstacles moved, costs time, never correctness),
+/// and the feature of a body that did not move (see [`Unmoved`]).
 #[derive(Debug, Clone, Default)]
 pub struct FeatureWarmStart {
     last: Vec<Option<u32>>,
+    /// The obstacles (shape, world pose) that `unmoved` was computed among. Holding the shapes
+    /// keeps their identity: an address compared below cannot be reused while it is held.
+    scene: Vec<(SharedShape, Pose)>,
+    unmoved: Vec<Option<Unmoved>>,
 }
 
 impl FeatureWarmStart {
@@ -50,10 +64,59 @@ impl FeatureWarmStart {
         Self::default()
     }
 
-    /// Forgets every remembered pair.
+    /// Forgets every remembered pair and feature.
     pub fn clear(&mut self) {
         self.last.clear();
+        self.scene.clear();
+        self.unmoved.clear();
     }
+
+    /// Whether `scene` holds exactly the obstacles of `world` (same shapes, same poses bit for
+    /// bit); when not, it is made to and every remembered feature is forgotten.
+    fn same_scene(&mut self, world: &CollisionWorld) -> bool {
+        let same = self.scene.len() == world.obstacles.len()
+            && self
+                .scene
+                .iter()
+                .zip(&world.obstacles)
+                .all(|((shape, pose), o)| {
+                    Arc::ptr_eq(&shape.0, &o.shape.0) && same_pose(pose, &o.world)
+                });
+        if !same {
+            self.scene.clear();
+            self.scene
+                .extend(world.obstacles.iter().map(|o| (o.shape.clone(), o.world)));
+            self.unmoved.clear();
+        }
+        self.unmoved.resize(world.bodies.len(), None);
+        same
+    }
+}
+
+/// The feature of a body that is its owner's only body, as computed at the last warm query
+/// with these inputs: the body (its shape and world pose, bit for bit), the feature range and
+/// the obstacles it is not checked against, among the obstacles of [`FeatureWarmStart::scene`].
+/// The search is a function of exactly these (the shapes determine every derived volume,
+/// core and bound), so when they are all the same the feature is too, bit for bit: the robot's
+/// base link never moves, and a link whose joints all stay put (at a limit) does not either.
+#[derive(Debug, Clone)]
+struct Unmoved {
+    shape: SharedShape,
+    pose: Pose,
+    range: f64,
+    excluded: Vec<u32>,
+    distance: f64,
+    direction: Vector3<f64>,
+    obstacle: Option<Body>,
+}
+
+/// Bitwise equality of two poses (`==` would take -0 for 0).
+fn same_pose(a: &Pose, b: &Pose) -> bool {
+    let bits = |p: &Pose| {
+        let (r, t) = (p.rotation, p.translation);
+        [r.x, r.y, r.z, r.w, t.x, t.y, t.z].map(f64::to_bits)
+    };
+    bits(a) == bits(b)
 }
 
 /// Closest obstacle of one robot link or attachment (for the policy's observation).
@@ -189,12 +252,31 @@ impl CollisionWorld {
     ) {
         out.clear();
         warm.last.resize(self.bodies.len(), None);
+        let same_scene = warm.same_scene(self);
         let mut cands = std::mem::take(&mut s.cands);
-        for b in 0..self.bodies.len() {
+        let n = self.bodies.len();
+        for b in 0..n {
             let owner = self.bodies[b].owner;
             let feature = owner_feature(out, owner, range);
             let excluded = &self.excluded[b];
             let pose = s.poses[b];
+            // A body alone in its feature: the remembered one when nothing it depends on moved.
+            let alone = (b == 0 || self.bodies[b - 1].owner != owner)
+                && (b + 1 == n || self.bodies[b + 1].owner != owner);
+            let shape = &self.bodies[b].shape;
+            if let Some(u) = warm.unmoved[b].as_ref().filter(|u| {
+                alone
+                    && same_scene
+                    && same_pose(&u.pose, &pose)
+                    && u.range.to_bits() == range.to_bits()
+                    && Arc::ptr_eq(&u.shape.0, &shape.0)
+                    && u.excluded == *excluded
+            }) {
+                feature.distance = u.distance;
+                feature.direction = u.direction;
+                feature.obstacle = u.obstacle;
+                continue;
+            }
             // The remembered pair first, GJK starting along its last normal.
             let tried = match warm.last[b] {
                 Some(o) if (o as usize) < self.obstacles.len() && !excluded.contains(&o) => {
@@ -259,8 +341,48 @@ impl CollisionWorld {
                     }
                 }
             }
+            if alone {
+                remember(&mut warm.unmoved[b], shape, pose, range, excluded, feature);
+            }
         }
         s.cands = cands;
+    }
+}
+
+/// Stores `feature` of a body alone in it as its [`Unmoved`] entry (in place: no allocation
+/// once the entry exists).
+fn remember(
+    slot: &mut Option<Unmoved>,
+    shape: &SharedShape,
+    pose: Pose,
+    range: f64,
+    excluded: &[u32],
+    feature: &LinkFeature,
+) {
+    match slot {
+        Some(u) => {
+            if !Arc::ptr_eq(&u.shape.0, &shape.0) {
+                u.shape = shape.clone();
+            }
+            u.pose = pose;
+            u.range = range;
+            u.excluded.clear();
+            u.excluded.extend_from_slice(excluded);
+            u.distance = feature.distance;
+            u.direction = feature.direction;
+            u.obstacle = feature.obstacle;
+        }
+        None => {
+            *slot = Some(Unmoved {
+                shape: shape.clone(),
+                pose,
+                range,
+                excluded: excluded.to_vec(),
+                distance: feature.distance,
+                direction: feature.direction,
+                obstacle: feature.obstacle,
+            })
+        }
     }
 }
 
@@ -276,4 +398,63 @@ fn owner_feature(out: &mut Vec<LinkFeature>, owner: Body, range: f64) -> &mut Li
         });
     }
     out.last_mut().expect("pushed")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{default_urdf, generate, Family, GeneratorSettings};
+    use crate::scene::Scene;
+
+    fn world() -> CollisionWorld {
+        let urdf = default_urdf();
+        let dir = urdf.parent().expect("urdf folder").to_path_buf();
+        let g = generate(
+            Family::TableHigh,
+            11,
+            0,
+            &dir,
+            &GeneratorSettings::default(),
+        )
+        .unwrap();
+        let path = dir.join(format!("{}.json", g.scene.name));
+        CollisionWorld::from_scene(&Scene::from_str(&g.scene_json(), &path).unwrap()).unwrap()
+    }
+
+    /// White box: the remembered feature of the base body (frame 0, alone in its feature) is
+    /// what a query returns while nothing it depends on changed, and is recomputed as soon as
+    /// an obstacle moves or the range changes.
+    #[test]
+    fn an_unmoved_body_reuses_its_feature_until_an_obstacle_moves_or_the_range_changes() {
+        let mut world = world();
+        assert_eq!(world.bodies[0].frame, 0);
+        assert_ne!(world.bodies[1].owner, world.bodies[0].owner);
+        let (q0, q1) = (vec![0.1; 6], vec![-0.3, -1.2, 1.0, -0.5, 0.4, 0.2]);
+        let mut warm = FeatureWarmStart::new();
+        let mut out = Vec::new();
+        world.link_features_warm(&q0, FEATURE_RANGE, &mut warm, &mut out);
+        let base = out[0];
+        // Mark the remembered value: a later query returning it has used the memory.
+        warm.unmoved[0].as_mut().expect("remembered").distance = 123.0;
+        world.link_features_warm(&q1, FEATURE_RANGE, &mut warm, &mut out);
+        assert_eq!(out[0].distance, 123.0);
+        // Another range: recomputed.
+        world.link_features_warm(&q1, 1.9, &mut warm, &mut out);
+        assert_eq!(out[0].distance, base.distance);
+        warm.unmoved[0].as_mut().expect("remembered").distance = 123.0;
+        // A moved obstacle (any of them): recomputed, and equal to the cold search.
+        let last = world.obstacles.last().expect("obstacles");
+        let (name, pose) = (last.name.clone(), last.pose);
+        world
+            .move_obstacle(
+                &name,
+                nalgebra::Isometry3::translation(0.0, 0.0, 0.05) * pose,
+            )
+            .unwrap();
+        world.link_features_warm(&q1, 1.9, &mut warm, &mut out);
+        let mut cold = Vec::new();
+        world.link_features_within(&q1, 1.9, &mut cold);
+        assert_eq!(out, cold);
+        assert_ne!(out[0].distance, 123.0);
+    }
 }

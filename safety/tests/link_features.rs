@@ -18,7 +18,7 @@
 mod common;
 
 use common::random_q;
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Vector3};
 use prophet_safety::features::FEATURE_RANGE;
 use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
 use prophet_safety::{Body, CollisionWorld, FeatureWarmStart, LinkFeature, PairDistance, Scene};
@@ -188,6 +188,12 @@ fn walk(world: &CollisionWorld, rng: &mut ChaCha8Rng, steps: usize) -> Vec<Vec<f
     out
 }
 
+/// The distance and direction of a feature as bits (`==` would take -0 for 0).
+fn bits(f: &LinkFeature) -> [u64; 4] {
+    let d = f.direction;
+    [f.distance, d.x, d.y, d.z].map(f64::to_bits)
+}
+
 #[test]
 fn warm_started_features_and_validity_equal_the_cold_queries_along_random_walks() {
     let (mut cases, mut near, mut invalid) = (0usize, 0usize, [0usize; 3]);
@@ -196,9 +202,16 @@ fn warm_started_features_and_validity_equal_the_cold_queries_along_random_walks(
     for family in FAMILIES {
         for index in 0..3 {
             let world = world(family, index);
+            // The same world with its first obstacle moved by 1 cm: queried now and then with
+            // the same warm start, so that remembered features must notice the other scene.
+            let mut moved = world.clone();
+            let first = &world.obstacles()[0];
+            let shifted = Isometry3::translation(0.01, 0.0, 0.0) * first.pose;
+            moved.move_obstacle(&first.name, shifted).expect("obstacle");
             let mut rng = ChaCha8Rng::seed_from_u64(7000 + index);
             let mut warm = FeatureWarmStart::new();
             for (k, q) in walk(&world, &mut rng, 500).iter().enumerate() {
+                let world = if k % 7 == 3 { &moved } else { &world };
                 world.link_features_within(q, FEATURE_RANGE, &mut cold);
                 let min = cold
                     .iter()
@@ -235,6 +248,8 @@ fn warm_started_features_and_validity_equal_the_cold_queries_along_random_walks(
                         .max((g.direction - w.direction).norm());
                     assert!(err <= WARM_TOL, "{name} at {q:?}: warm {g:?}, cold {w:?}");
                     max_err = max_err.max(err);
+                    // Bit for bit, in fact: only the order of the visit differs.
+                    assert_eq!(bits(g), bits(w), "{name} at {q:?}: warm {g:?}, cold {w:?}");
                 }
                 cases += 1;
                 near += cold.iter().filter(|f| f.obstacle.is_some()).count();
