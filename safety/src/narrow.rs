@@ -32,8 +32,9 @@
 //! below GJK's upper bound `|p_b - p_a|` by more than [`GAP_TOLERANCE`] plus GJK's own relative
 //! tolerance, GJK restarts from its best witness pair (at most [`MAX_RESTARTS`] times, stopping
 //! when a restart improves nothing). The distance reported is the best lower bound found, so it
-//! is never larger than the truth (up to rounding), whether or not GJK converged: against the
-//! coal reference vectors it is at most 8.1e-9 m above coal's own value.
+//! is never larger than the truth (up to rounding), whether or not GJK converged. Against the
+//! coal reference vectors prophet is at most 6.5e-11 m above coal's own value (8.1e-9 m before
+//! the fast path below).
 //!
 //! A GJK that ends "beyond the cutoff" is accepted only when the support gap along its last
 //! direction proves it; otherwise (parry gives up after 100 iterations with the same answer) and

@@ -911,7 +911,7 @@ impl<'a, M: RepairModel + ?Sized> Window<'a, M> {
         for ct in &mut c[nx..] {
             *ct = mu;
         }
-        let p = CscMatrix::new_from_triplets(nvar, nvar, pi, pj, pv);
+        let p = csc_from_triplets(nvar, nvar, &pi, &pj, &pv);
 
         // Constraints A z <= b (nonnegative cone on b - A z).
         let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
@@ -979,7 +979,7 @@ impl<'a, M: RepairModel + ?Sized> Window<'a, M> {
             }
         }
         let m = b.len();
-        let a = CscMatrix::new_from_triplets(m, nvar, ai, aj, av);
+        let a = csc_from_triplets(m, nvar, &ai, &aj, &av);
         let cones = [NonnegativeConeT(m)];
         let settings = DefaultSettings {
             verbose: false,
@@ -1022,6 +1022,62 @@ impl<'a, M: RepairModel + ?Sized> Window<'a, M> {
 /// Total shortfall below which a converged SQP counts as meeting its collocation constraints.
 const SHORTFALL_TOLERANCE: f64 = 1e-9;
 
+/// The `m x n` CSC matrix of the triplets `(rows[k], cols[k], vals[k])`, repeated entries added
+/// in the order given: the same matrix, bit for bit, as clarabel's
+/// `CscMatrix::new_from_triplets` (a stable sort by column then row, then a sum of repeats in
+/// that order), built by a counting sort over the columns instead of a comparison sort of every
+/// entry (which was about 4 % of a UR10 repair's instructions).
+fn csc_from_triplets(
+    m: usize,
+    n: usize,
+    rows: &[usize],
+    cols: &[usize],
+    vals: &[f64],
+) -> CscMatrix<f64> {
+    assert!(rows.len() == cols.len() && cols.len() == vals.len());
+    // Counting sort by column, stable.
+    let mut start = vec![0usize; n + 1];
+    for &c in cols {
+        start[c + 1] += 1;
+    }
+    for c in 0..n {
+        start[c + 1] += start[c];
+    }
+    let mut next = start.clone();
+    let mut order = vec![0usize; vals.len()];
+    for (k, &c) in cols.iter().enumerate() {
+        order[next[c]] = k;
+        next[c] += 1;
+    }
+    let mut colptr = Vec::with_capacity(n + 1);
+    let mut rowval = Vec::with_capacity(vals.len());
+    let mut nzval = Vec::with_capacity(vals.len());
+    colptr.push(0);
+    for c in 0..n {
+        let col = &mut order[start[c]..start[c + 1]];
+        // Stable by row within the column (insertion sort: the entries usually come in order).
+        for i in 1..col.len() {
+            let mut j = i;
+            while j > 0 && rows[col[j - 1]] > rows[col[j]] {
+                col.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        let first = rowval.len();
+        for &k in col.iter() {
+            if rowval.len() > first && rowval.last() == Some(&rows[k]) {
+                let last = nzval.len() - 1;
+                nzval[last] += vals[k];
+            } else {
+                rowval.push(rows[k]);
+                nzval.push(vals[k]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
@@ -1059,5 +1115,32 @@ impl RepairModel for crate::world::CollisionWorld {
         };
         self.segment_is_safe_with(qa, qb, margin, &settings)
             .is_safe()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_counting_sort_csc_is_clarabels_triplet_matrix_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        for _ in 0..500 {
+            let (m, n) = (rng.random_range(1..40), rng.random_range(1..40));
+            let nnz = rng.random_range(0..400);
+            // Few distinct positions so that repeats are common, in any order.
+            let rows: Vec<usize> = (0..nnz).map(|_| rng.random_range(0..m)).collect();
+            let cols: Vec<usize> = (0..nnz).map(|_| rng.random_range(0..n)).collect();
+            let vals: Vec<f64> = (0..nnz).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let ours = csc_from_triplets(m, n, &rows, &cols, &vals);
+            let theirs = CscMatrix::new_from_triplets(m, n, rows, cols, vals);
+            assert_eq!((ours.m, ours.n), (theirs.m, theirs.n));
+            assert_eq!(ours.colptr, theirs.colptr);
+            assert_eq!(ours.rowval, theirs.rowval);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&ours.nzval), bits(&theirs.nzval));
+        }
     }
 }
