@@ -53,9 +53,11 @@ const LINEAR_SCAN: usize = 64;
 #[derive(Debug, Clone, Default)]
 pub struct FeatureWarmStart {
     last: Vec<Option<u32>>,
-    /// The obstacles (shape, world pose) that `unmoved` was computed among. Holding the shapes
-    /// keeps their identity: an address compared below cannot be reused while it is held.
+    /// The world that `unmoved` was computed in: every obstacle (shape, world pose) and every
+    /// body (shape, obstacles it is not checked against). Holding the shapes keeps their
+    /// identity: an address compared below cannot be reused while it is held.
     scene: Vec<(SharedShape, Pose)>,
+    bodies: Vec<(SharedShape, Vec<u32>)>,
     unmoved: Vec<Option<Unmoved>>,
 }
 
@@ -68,43 +70,59 @@ impl FeatureWarmStart {
     pub fn clear(&mut self) {
         self.last.clear();
         self.scene.clear();
+        self.bodies.clear();
         self.unmoved.clear();
     }
 
-    /// Whether `scene` holds exactly the obstacles of `world` (same shapes, same poses bit for
-    /// bit); when not, it is made to and every remembered feature is forgotten.
-    fn same_scene(&mut self, world: &CollisionWorld) -> bool {
+    /// Whether `scene` and `bodies` hold exactly the obstacles and bodies of `world` (the same
+    /// shapes, obstacle poses bit for bit, the same exclusions); when not, they are made to and
+    /// every remembered feature is forgotten.
+    fn same_world(&mut self, world: &CollisionWorld) -> bool {
         let same = self.scene.len() == world.obstacles.len()
+            && self.bodies.len() == world.bodies.len()
             && self
                 .scene
                 .iter()
                 .zip(&world.obstacles)
                 .all(|((shape, pose), o)| {
                     Arc::ptr_eq(&shape.0, &o.shape.0) && same_pose(pose, &o.world)
+                })
+            && self
+                .bodies
+                .iter()
+                .zip(world.bodies.iter().zip(&world.excluded))
+                .all(|((shape, excluded), (b, e))| {
+                    Arc::ptr_eq(&shape.0, &b.shape.0) && excluded == e
                 });
         if !same {
             self.scene.clear();
             self.scene
                 .extend(world.obstacles.iter().map(|o| (o.shape.clone(), o.world)));
+            self.bodies.clear();
+            self.bodies.extend(
+                world
+                    .bodies
+                    .iter()
+                    .zip(&world.excluded)
+                    .map(|(b, e)| (b.shape.clone(), e.clone())),
+            );
             self.unmoved.clear();
+            self.unmoved.resize(world.bodies.len(), None);
         }
-        self.unmoved.resize(world.bodies.len(), None);
         same
     }
 }
 
 /// The feature of a body that is its owner's only body, as computed at the last warm query
-/// with these inputs: the body (its shape and world pose, bit for bit), the feature range and
-/// the obstacles it is not checked against, among the obstacles of [`FeatureWarmStart::scene`].
-/// The search is a function of exactly these (the shapes determine every derived volume,
-/// core and bound), so when they are all the same the feature is too, bit for bit: the robot's
-/// base link never moves, and a link whose joints all stay put (at a limit) does not either.
-#[derive(Debug, Clone)]
+/// with this world pose of the body (bit for bit) and this feature range, in the world of
+/// [`FeatureWarmStart::scene`] and [`FeatureWarmStart::bodies`]. The search is a function of
+/// exactly these (the shapes determine every derived volume, core and bound), so when they are
+/// all the same the feature is too, bit for bit: the robot's base link never moves, and a link
+/// whose joints all stay put (at a limit) does not either.
+#[derive(Debug, Clone, Copy)]
 struct Unmoved {
-    shape: SharedShape,
     pose: Pose,
     range: f64,
-    excluded: Vec<u32>,
     distance: f64,
     direction: Vector3<f64>,
     obstacle: Option<Body>,
@@ -252,7 +270,7 @@ impl CollisionWorld {
     ) {
         out.clear();
         warm.last.resize(self.bodies.len(), None);
-        let same_scene = warm.same_scene(self);
+        let same_world = warm.same_world(self);
         let mut cands = std::mem::take(&mut s.cands);
         let n = self.bodies.len();
         for b in 0..n {
@@ -263,14 +281,11 @@ impl CollisionWorld {
             // A body alone in its feature: the remembered one when nothing it depends on moved.
             let alone = (b == 0 || self.bodies[b - 1].owner != owner)
                 && (b + 1 == n || self.bodies[b + 1].owner != owner);
-            let shape = &self.bodies[b].shape;
-            if let Some(u) = warm.unmoved[b].as_ref().filter(|u| {
+            if let Some(u) = warm.unmoved[b].filter(|u| {
                 alone
-                    && same_scene
+                    && same_world
                     && same_pose(&u.pose, &pose)
                     && u.range.to_bits() == range.to_bits()
-                    && Arc::ptr_eq(&u.shape.0, &shape.0)
-                    && u.excluded == *excluded
             }) {
                 feature.distance = u.distance;
                 feature.direction = u.direction;
@@ -342,47 +357,16 @@ impl CollisionWorld {
                 }
             }
             if alone {
-                remember(&mut warm.unmoved[b], shape, pose, range, excluded, feature);
+                warm.unmoved[b] = Some(Unmoved {
+                    pose,
+                    range,
+                    distance: feature.distance,
+                    direction: feature.direction,
+                    obstacle: feature.obstacle,
+                });
             }
         }
         s.cands = cands;
-    }
-}
-
-/// Stores `feature` of a body alone in it as its [`Unmoved`] entry (in place: no allocation
-/// once the entry exists).
-fn remember(
-    slot: &mut Option<Unmoved>,
-    shape: &SharedShape,
-    pose: Pose,
-    range: f64,
-    excluded: &[u32],
-    feature: &LinkFeature,
-) {
-    match slot {
-        Some(u) => {
-            if !Arc::ptr_eq(&u.shape.0, &shape.0) {
-                u.shape = shape.clone();
-            }
-            u.pose = pose;
-            u.range = range;
-            u.excluded.clear();
-            u.excluded.extend_from_slice(excluded);
-            u.distance = feature.distance;
-            u.direction = feature.direction;
-            u.obstacle = feature.obstacle;
-        }
-        None => {
-            *slot = Some(Unmoved {
-                shape: shape.clone(),
-                pose,
-                range,
-                excluded: excluded.to_vec(),
-                distance: feature.distance,
-                direction: feature.direction,
-                obstacle: feature.obstacle,
-            })
-        }
     }
 }
 
