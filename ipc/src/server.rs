@@ -247,6 +247,7 @@ fn serve_with(
                 settings: settings.clone(),
                 planners: Vec::new(),
                 blank: Box::default(),
+                answered: None,
             };
             std::thread::Builder::new()
                 .name(format!("prophet-worker-{i}"))
@@ -340,6 +341,10 @@ struct Worker {
     planners: Vec<Cached>,
     /// The response answers without a trajectory start from.
     blank: Box<Response>,
+    /// The last answer, dropped once the port has no request waiting: freeing a plan's result
+    /// (the vectors of its trajectory points, about 14,000 instructions for 27 points under
+    /// callgrind) would otherwise delay the next request.
+    answered: Option<Answer>,
 }
 
 impl Worker {
@@ -352,6 +357,9 @@ impl Worker {
                     self.handle(active);
                 }
                 Ok(None) => {
+                    if self.answered.take().is_some() {
+                        continue;
+                    }
                     if self.stop.load(Ordering::SeqCst) {
                         break;
                     }
@@ -389,6 +397,9 @@ impl Worker {
             _ => &self.blank,
         };
         let status = send(&active, id, kind, &answer, template, t0);
+        // A client polling on this core gets it now rather than when this worker next polls
+        // (with two workers and a client on two cores, one core holds two of them).
+        std::thread::yield_now();
         let latency = t0.elapsed();
         self.stats.record(
             status,
@@ -403,6 +414,7 @@ impl Worker {
             us = latency.as_secs_f64() * 1e6,
             "answered"
         );
+        self.answered = Some(answer);
     }
 
     fn answer(&mut self, request: &Request) -> Answer {
