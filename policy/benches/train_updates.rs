@@ -2,10 +2,10 @@
 //! (two hidden layers of 256, batch 256, 6 joint actions), and one exploring action.
 //!
 //! `cargo bench -p prophet-policy --features train --bench train_updates` (after
-//! `source scripts/libtorch.sh`). libtorch runs on one thread (`tch::set_num_threads(1)`), the
+//! `source scripts/libtorch.sh`); criterion's `thrpt` line is updates (or actions) per second. libtorch runs on one thread (`tch::set_num_threads(1)`), the
 //! setting `prophet train` uses, so the numbers are per core.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use prophet_policy::algo::{build, Algo, ChaCha8Rng, LearnerSettings};
 use prophet_policy::memory::Batch;
 use rand::{Rng, SeedableRng};
@@ -35,6 +35,8 @@ fn updates(c: &mut Criterion) {
     tch::set_num_threads(1);
     let mut group = c.benchmark_group("train_update");
     group.sample_size(30);
+    // One update per iteration: criterion prints `thrpt` in updates per second.
+    group.throughput(Throughput::Elements(1));
     for algo in Algo::ALL {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut learner = build(
@@ -56,6 +58,7 @@ fn updates(c: &mut Criterion) {
 fn acting(c: &mut Criterion) {
     tch::set_num_threads(1);
     let mut group = c.benchmark_group("train_act");
+    group.throughput(Throughput::Elements(1));
     for algo in Algo::ALL {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let learner = build(
