@@ -6,7 +6,10 @@
 //! `nn.Linear` layout) and `actor.{i}.bias` (`[out]`), `i = 0..L-1`; ReLU after every hidden
 //! layer, tanh after the last (actions in [-1, 1]). Beside it, `policy.json` with
 //! `observation_dim`, `action_dim`, `hidden`, `env` (the [`EnvConfig`] as JSON, or null),
-//! `algo`, `seed`, `steps`. Other networks in the same file (`critic.`, `prophet.actor.`, ...)
+//! `algo`, `seed`, `steps`. An optional `actor.prior.weight` `P` (`[action_dim,
+//! observation_dim]`) with `actor.prior.speed` `k` (`[1]`) is the fixed action prior
+//! (`crate::prior`): `atanh(k u / max(1, |u|_inf))`, `u = P s`, is added to the last layer's
+//! output before the tanh. Other networks in the same file (`critic.`, `prophet.actor.`, ...)
 //! are ignored unless their prefix is asked for ([`Actor::from_safetensors`]).
 //!
 //! # Performance
@@ -197,26 +200,29 @@ fn mul_add_row(acc: &mut [[f32; LANES]; BLOCK / LANES], x: f32, row: &[f32]) {
 #[multiversion(targets("x86_64+avx2+fma"))]
 fn forward_dispatched(
     layers: &[Dense],
+    prior: Option<&Prior>,
     observation: &[f32],
     action: &mut [f32],
     scratch: &mut Scratch,
 ) {
     match_target! {
-        "x86_64+avx2+fma" => forward_layers::<true>(layers, observation, action, scratch),
-        _ => forward_layers::<false>(layers, observation, action, scratch),
+        "x86_64+avx2+fma" => forward_layers::<true>(layers, prior, observation, action, scratch),
+        _ => forward_layers::<false>(layers, prior, observation, action, scratch),
     }
 }
 
-/// The layers in turn, ReLU between them and tanh after the last.
+/// The layers in turn, ReLU between them; the prior's skip from the observation added to the
+/// last layer's output; tanh.
 #[inline(always)]
 fn forward_layers<const FUSED: bool>(
     layers: &[Dense],
+    prior: Option<&Prior>,
     observation: &[f32],
     action: &mut [f32],
     scratch: &mut Scratch,
 ) {
     let n = layers.len();
-    let Scratch { a, b } = scratch;
+    let Scratch { a, b, c } = scratch;
     a.clear();
     a.extend_from_slice(observation);
     for (i, layer) in layers.iter().enumerate() {
@@ -228,6 +234,15 @@ fn forward_layers<const FUSED: bool>(
                 *v = v.max(0.0);
             }
         } else {
+            if let Some(prior) = prior {
+                c.clear();
+                c.resize(prior.weight.outputs, 0.0);
+                prior.weight.forward_kernel::<FUSED>(observation, c);
+                let scale = c.iter().fold(1.0f32, |m, u| m.max(u.abs()));
+                for (v, u) in b.iter_mut().zip(c.iter()) {
+                    *v += (prior.speed * *u / scale).atanh();
+                }
+            }
             for v in b.iter_mut() {
                 *v = v.tanh();
             }
@@ -237,17 +252,30 @@ fn forward_layers<const FUSED: bool>(
     action.copy_from_slice(a);
 }
 
-/// Buffers of one forward pass (two of the widest layer's width).
+/// Buffers of one forward pass (two of the widest layer's width, one of the action's).
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
+    c: Vec<f32>,
 }
 
-/// A deterministic MLP actor: ReLU hidden layers, tanh output.
+/// A deterministic MLP actor: ReLU hidden layers, tanh output, and optionally the fixed action
+/// prior's skip from the observation to the output (`crate::prior`): `tanh(MLP(s) + prior(s))`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Actor {
     layers: Vec<Dense>,
+    prior: Option<Prior>,
+}
+
+/// The action prior of an actor: `atanh(speed u / max(1, |u|_inf))`, `u = weight s`, added
+/// before the output tanh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prior {
+    /// `[action_dim, observation_dim]`, zero bias.
+    pub weight: Dense,
+    /// In (0, 1): the prior's action at full speed (largest component).
+    pub speed: f32,
 }
 
 /// What `policy.json` says about a checkpoint (unknown fields are kept out, not rejected, so
@@ -279,7 +307,27 @@ impl Actor {
         for w in layers.windows(2) {
             assert_eq!(w[0].outputs, w[1].inputs, "consecutive layer widths");
         }
-        Actor { layers }
+        Actor {
+            layers,
+            prior: None,
+        }
+    }
+
+    /// This actor with the action prior `p`.
+    ///
+    /// # Panics
+    /// When `p`'s dimensions are not the actor's or its speed is not in (0, 1).
+    pub fn with_prior(mut self, p: Prior) -> Self {
+        assert_eq!(p.weight.inputs, self.observation_dim(), "prior inputs");
+        assert_eq!(p.weight.outputs, self.action_dim(), "prior outputs");
+        assert!(p.speed > 0.0 && p.speed < 1.0, "prior speed in (0, 1)");
+        self.prior = Some(p);
+        self
+    }
+
+    /// Whether the actor has an action prior.
+    pub fn has_prior(&self) -> bool {
+        self.prior.is_some()
     }
 
     pub fn observation_dim(&self) -> usize {
@@ -308,7 +356,13 @@ impl Actor {
     /// [`act_portable_with`](Self::act_portable_with) in the last bits.
     pub fn act_with(&self, observation: &[f32], action: &mut [f32], scratch: &mut Scratch) {
         assert_eq!(action.len(), self.action_dim(), "action length");
-        forward_dispatched(&self.layers, observation, action, scratch);
+        forward_dispatched(
+            &self.layers,
+            self.prior.as_ref(),
+            observation,
+            action,
+            scratch,
+        );
     }
 
     /// [`act_with`](Self::act_with) in the portable build only (separate multiply and add,
@@ -321,7 +375,13 @@ impl Actor {
         scratch: &mut Scratch,
     ) {
         assert_eq!(action.len(), self.action_dim(), "action length");
-        forward_layers::<false>(&self.layers, observation, action, scratch);
+        forward_layers::<false>(
+            &self.layers,
+            self.prior.as_ref(),
+            observation,
+            action,
+            scratch,
+        );
     }
 
     /// The action for `observation` (allocates; see [`act_with`](Self::act_with)).
@@ -412,7 +472,38 @@ impl Actor {
             }
             layers.push(Dense::from_rows(inputs, outputs, &w, &b));
         }
-        Ok(Actor::new(layers))
+        let mut actor = Actor::new(layers);
+        let pname = format!("{prefix}prior.weight");
+        if let Some((pshape, p)) = read(&pname)? {
+            let expected = [actor.action_dim(), actor.observation_dim()];
+            if pshape != expected {
+                return Err(InferenceError::Shape {
+                    name: pname,
+                    got: pshape,
+                    expected: format!("{expected:?}"),
+                });
+            }
+            let lname = format!("{prefix}prior.speed");
+            let Some((lshape, speed)) = read(&lname)? else {
+                return Err(InferenceError::MissingTensor {
+                    name: lname,
+                    prefix: prefix.to_string(),
+                });
+            };
+            if lshape != [1] || !(speed[0] > 0.0 && speed[0] < 1.0) {
+                return Err(InferenceError::Shape {
+                    name: lname,
+                    got: lshape,
+                    expected: "[1], in (0, 1)".into(),
+                });
+            }
+            let zero = vec![0.0f32; expected[0]];
+            actor = actor.with_prior(Prior {
+                weight: Dense::from_rows(expected[1], expected[0], &p, &zero),
+                speed: speed[0],
+            });
+        }
+        Ok(actor)
     }
 
     /// Loads the actor (`actor.` prefix) of a checkpoint and its manifest. `path` is the

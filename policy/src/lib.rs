@@ -14,6 +14,7 @@ pub mod memory;
 #[cfg(feature = "train")]
 pub mod nn;
 pub mod observation;
+pub mod prior;
 pub mod reward;
 #[cfg(feature = "train")]
 pub mod train;

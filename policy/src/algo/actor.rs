@@ -24,13 +24,22 @@ impl DeterministicActor {
         hidden: &[usize],
         action_dim: usize,
         lr: f64,
+        prior: Option<(&[f32], f64)>,
         rng: &mut R,
     ) -> DeterministicActor {
         let dims = layer_dims(obs_dim, hidden, action_dim);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Mlp::new(&vs.root(), &dims, OutputActivation::Tanh, rng);
+        let net = with_prior(
+            Mlp::new(&vs.root(), &dims, OutputActivation::Tanh, rng),
+            &vs,
+            prior,
+        );
         let target_vs = nn::VarStore::new(Device::Cpu);
-        let target = Mlp::new(&target_vs.root(), &dims, OutputActivation::Tanh, rng);
+        let target = with_prior(
+            Mlp::new(&target_vs.root(), &dims, OutputActivation::Tanh, rng),
+            &target_vs,
+            prior,
+        );
         let sync = SoftUpdate::new(&vs, &target_vs);
         let opt = nn::Adam::default()
             .build(&vs, lr)
@@ -57,6 +66,32 @@ impl DeterministicActor {
     /// The target network's store (for tests comparing online and target parameters).
     pub fn target_store(&self) -> &nn::VarStore {
         &self.target_vs
+    }
+}
+
+/// `net` with the action prior `(P, speed)` (`P` `[action_dim, obs_dim]`, see `crate::prior`)
+/// when given.
+fn with_prior(net: Mlp, vs: &nn::VarStore, p: Option<(&[f32], f64)>) -> Mlp {
+    match p {
+        Some((p, speed)) => net.with_prior(&vs.root(), p, speed),
+        None => net,
+    }
+}
+
+/// The actor's loss from the critic's values `q` (`[n, 1]`) of its own actions: `-mean(q)`, or
+/// with an action prior `-lambda mean(q) + mean(residual^2)`, `lambda = alpha / mean(|q|)`
+/// (detached), `alpha` = [`LearnerSettings::residual_alpha`](super::LearnerSettings): the
+/// TD3+BC form (Fujimoto and Gu 2021) with the prior in the role of the behaviour policy, so
+/// that the learned correction stays small where the critic does not clearly prefer another
+/// action (an untrained critic's gradient otherwise drives the correction to saturation within a
+/// few hundred updates and the prior is lost).
+pub fn actor_objective(q: &Tensor, residual: Option<&Tensor>, alpha: f64) -> Tensor {
+    match residual {
+        None => -q.mean(Kind::Float),
+        Some(r) => {
+            let lambda = alpha / q.abs().mean(Kind::Float).detach().clamp_min(1e-6);
+            -(q.mean(Kind::Float) * lambda) + r.square().mean(Kind::Float)
+        }
     }
 }
 
@@ -91,6 +126,9 @@ pub struct Sample {
     pub action: Tensor,
     /// `[n, 1]`, log pi(a | s) including the tanh change of variables.
     pub log_prob: Tensor,
+    /// With an action prior: the learned part of the mean's pre-activation (see
+    /// [`actor_objective`]).
+    pub residual: Option<Tensor>,
 }
 
 impl GaussianActor {
@@ -99,11 +137,16 @@ impl GaussianActor {
         hidden: &[usize],
         action_dim: usize,
         lr: f64,
+        prior: Option<(&[f32], f64)>,
         rng: &mut R,
     ) -> GaussianActor {
         let dims = layer_dims(obs_dim, hidden, action_dim);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Mlp::new(&vs.root(), &dims, OutputActivation::Tanh, rng);
+        let net = with_prior(
+            Mlp::new(&vs.root(), &dims, OutputActivation::Tanh, rng),
+            &vs,
+            prior,
+        );
         let last_hidden = *hidden.last().expect("at least one hidden layer");
         let mut log_std = nn::linear(
             vs.root() / "log_std",
@@ -128,7 +171,7 @@ impl GaussianActor {
     pub fn sample<R: Rng + ?Sized>(&self, obs: &Tensor, rng: &mut R) -> Sample {
         let n = obs.size()[0] as usize;
         let features = self.net.features(obs);
-        let mean = self.net.head(&features);
+        let (mean, residual) = self.net.head_parts(&features, obs);
         let log_std = self
             .log_std
             .forward(&features)
@@ -142,7 +185,11 @@ impl GaussianActor {
         let squash = (-&u * 2.0).softplus();
         let correction = (-&u - squash + std::f64::consts::LN_2) * 2.0;
         let log_prob = (gauss - correction).sum_dim_intlist([1i64].as_slice(), true, Kind::Float);
-        Sample { action, log_prob }
+        Sample {
+            action,
+            log_prob,
+            residual,
+        }
     }
 
     /// The deterministic action `tanh(m(s))`.

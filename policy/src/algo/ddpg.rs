@@ -2,9 +2,9 @@
 //! targets; exploration by Gaussian action noise.
 
 use rand_chacha::ChaCha8Rng;
-use tch::{nn::VarStore, Kind, Tensor};
+use tch::{nn::VarStore, Tensor};
 
-use super::actor::DeterministicActor;
+use super::actor::{actor_objective, DeterministicActor};
 use super::batch::BatchTensors;
 use super::critic::{CriticTarget, Critics};
 use super::learner::{bootstrap, ActorCritic};
@@ -18,6 +18,8 @@ pub struct Ddpg {
     action_dim: usize,
     actor: DeterministicActor,
     critics: Critics,
+    /// Critic updates so far (for the actor's burn-in).
+    critic_updates: u64,
 }
 
 impl Ddpg {
@@ -29,11 +31,13 @@ impl Ddpg {
         settings: LearnerSettings,
         rng: &mut ChaCha8Rng,
     ) -> Ddpg {
+        let prior = settings.prior_matrix(obs_dim);
         let actor = DeterministicActor::new(
             obs_dim,
             &settings.hidden,
             action_dim,
             settings.actor_lr,
+            prior.as_ref().map(|(m, speed)| (m.as_slice(), *speed)),
             rng,
         );
         let critics = Critics::new(
@@ -50,6 +54,7 @@ impl Ddpg {
             action_dim,
             actor,
             critics,
+            critic_updates: 0,
         }
     }
 }
@@ -103,9 +108,15 @@ impl ActorCritic for Ddpg {
     }
 
     fn actor_step(&mut self, batch: &BatchTensors, _rng: &mut ChaCha8Rng) -> Option<f64> {
-        let action = self.actor.net.forward(&batch.obs);
+        self.critic_updates += 1;
+        if self.critic_updates <= self.settings.actor_burn_in {
+            // The critics' targets follow on their schedule; the actor waits.
+            self.critics.soft_update(self.settings.tau);
+            return None;
+        }
+        let (action, residual) = self.actor.net.forward_parts(&batch.obs);
         let q = &self.critics.q_all(&batch.obs, &action)[0];
-        let loss = -q.mean(Kind::Float);
+        let loss = actor_objective(q, residual.as_ref(), self.settings.residual_alpha);
         self.actor.step(&loss);
         self.actor.soft_update(self.settings.tau);
         self.critics.soft_update(self.settings.tau);

@@ -183,6 +183,19 @@ pub fn build_actor_critic(
             action_dim,
         });
     }
+    if let Some(prior) = &settings.action_prior {
+        if prior.gains.len() != action_dim {
+            return Err(LearnerError::InvalidPrior {
+                problem: format!(
+                    "action prior has {} gains, the actions {action_dim} components",
+                    prior.gains.len()
+                ),
+            });
+        }
+        prior
+            .matrix(observation_dim)
+            .map_err(|problem| LearnerError::InvalidPrior { problem })?;
+    }
     let s = settings.clone();
     Ok(match algo {
         Algo::Ddpg => Box::new(Ddpg::new(observation_dim, action_dim, s, rng)),

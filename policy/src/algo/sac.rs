@@ -5,7 +5,7 @@
 use rand_chacha::ChaCha8Rng;
 use tch::{nn, nn::OptimizerConfig, nn::VarStore, Device, Kind, Tensor};
 
-use super::actor::GaussianActor;
+use super::actor::{actor_objective, GaussianActor};
 use super::batch::BatchTensors;
 use super::critic::{CriticTarget, Critics};
 use super::learner::{bootstrap, ActorCritic};
@@ -18,6 +18,8 @@ pub struct Sac {
     action_dim: usize,
     actor: GaussianActor,
     critics: Critics,
+    /// Critic updates so far (for the actor's burn-in).
+    critic_updates: u64,
     _alpha_vs: VarStore,
     log_alpha: Tensor,
     alpha_opt: nn::Optimizer,
@@ -31,11 +33,13 @@ impl Sac {
         settings: LearnerSettings,
         rng: &mut ChaCha8Rng,
     ) -> Sac {
+        let prior = settings.prior_matrix(obs_dim);
         let actor = GaussianActor::new(
             obs_dim,
             &settings.hidden,
             action_dim,
             settings.actor_lr,
+            prior.as_ref().map(|(m, speed)| (m.as_slice(), *speed)),
             rng,
         );
         let critics = Critics::new(
@@ -62,6 +66,7 @@ impl Sac {
             action_dim,
             actor,
             critics,
+            critic_updates: 0,
             _alpha_vs: alpha_vs,
             log_alpha,
             alpha_opt,
@@ -118,10 +123,18 @@ impl ActorCritic for Sac {
     }
 
     fn actor_step(&mut self, batch: &BatchTensors, rng: &mut ChaCha8Rng) -> Option<f64> {
+        self.critic_updates += 1;
+        if self.critic_updates <= self.settings.actor_burn_in {
+            // The critics' targets follow on their schedule; the actor waits.
+            self.critics.soft_update(self.settings.tau);
+            return None;
+        }
         let alpha = self.log_alpha.exp().detach();
         let sample = self.actor.sample(&batch.obs, rng);
         let q = self.critics.q_min(&batch.obs, &sample.action);
-        let loss = (alpha * &sample.log_prob - q).mean(Kind::Float);
+        // -mean(q) through the prior-aware objective, plus the entropy term.
+        let loss = (alpha * &sample.log_prob).mean(Kind::Float)
+            + actor_objective(&q, sample.residual.as_ref(), self.settings.residual_alpha);
         self.actor.step(&loss);
         let alpha_loss =
             -(&self.log_alpha * (sample.log_prob.detach() + self.target_entropy)).mean(Kind::Float);

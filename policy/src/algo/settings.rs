@@ -5,6 +5,8 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+use crate::prior::ActionPrior;
+
 /// The base off-policy algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -76,6 +78,16 @@ pub struct LearnerSettings {
     pub alpha_lr: f64,
     /// SAC: the entropy target; `None` means `-action_dim` (the SAC paper's heuristic).
     pub target_entropy: Option<f64>,
+    /// Every actor's fixed action prior, `mu(s) = tanh(MLP(s) + P s)` (`crate::prior`; a
+    /// departure from the paper). `None` (the default): plain MLP actors.
+    pub action_prior: Option<ActionPrior>,
+    /// With an action prior: the weight `alpha` of the critic's term against the residual's
+    /// size in the actor loss (`actor::actor_objective`; 2.5, TD3+BC's value).
+    pub residual_alpha: f64,
+    /// Critic updates before any actor update (default 0). With an action prior the critic
+    /// first learns the values of the prior's behaviour, so that the first actor gradients
+    /// are not an untrained critic's.
+    pub actor_burn_in: u64,
 }
 
 impl Default for LearnerSettings {
@@ -93,6 +105,9 @@ impl Default for LearnerSettings {
             initial_alpha: 0.2,
             alpha_lr: 3e-4,
             target_entropy: None,
+            action_prior: None,
+            residual_alpha: 2.5,
+            actor_burn_in: 0,
         }
     }
 }
@@ -138,6 +153,13 @@ impl LearnerSettings {
                 return bad(name, value, "must be finite and non-negative");
             }
         }
+        if !(self.residual_alpha.is_finite() && self.residual_alpha > 0.0) {
+            return bad(
+                "residual_alpha",
+                self.residual_alpha,
+                "must be finite and positive",
+            );
+        }
         if self.policy_delay == 0 {
             return bad("policy_delay", 0.0, "must be at least 1");
         }
@@ -147,6 +169,17 @@ impl LearnerSettings {
             }
         }
         Ok(())
+    }
+
+    /// The action prior's `[action_dim, observation_dim]` matrix and its speed, when there is one (checked
+    /// by [`super::learner::build_actor_critic`]; panics on a prior that does not fit).
+    pub fn prior_matrix(&self, observation_dim: usize) -> Option<(Vec<f32>, f64)> {
+        self.action_prior.as_ref().map(|p| {
+            let m = p
+                .matrix(observation_dim)
+                .expect("the action prior was checked against the dimensions");
+            (m, p.speed)
+        })
     }
 }
 
@@ -171,6 +204,8 @@ pub enum LearnerError {
     },
     #[error("demonstrations: {reason}")]
     Demonstrations { reason: &'static str },
+    #[error("{problem}")]
+    InvalidPrior { problem: String },
 }
 
 impl LearnerError {
@@ -180,6 +215,7 @@ impl LearnerError {
             LearnerError::InvalidSetting { .. } => "invalid_setting",
             LearnerError::ZeroDimension { .. } => "zero_dimension",
             LearnerError::Demonstrations { .. } => "demonstrations",
+            LearnerError::InvalidPrior { .. } => "invalid_prior",
         }
     }
 }

@@ -2,9 +2,9 @@
 //! smoothing (clipped noise on the target action) and delayed actor and target updates.
 
 use rand_chacha::ChaCha8Rng;
-use tch::{nn::VarStore, Kind, Tensor};
+use tch::{nn::VarStore, Tensor};
 
-use super::actor::DeterministicActor;
+use super::actor::{actor_objective, DeterministicActor};
 use super::batch::BatchTensors;
 use super::critic::{CriticTarget, Critics};
 use super::ddpg::noisy;
@@ -30,11 +30,13 @@ impl Td3 {
         settings: LearnerSettings,
         rng: &mut ChaCha8Rng,
     ) -> Td3 {
+        let prior = settings.prior_matrix(obs_dim);
         let actor = DeterministicActor::new(
             obs_dim,
             &settings.hidden,
             action_dim,
             settings.actor_lr,
+            prior.as_ref().map(|(m, speed)| (m.as_slice(), *speed)),
             rng,
         );
         let critics = Critics::new(
@@ -106,9 +108,14 @@ impl ActorCritic for Td3 {
         if self.critic_updates % self.settings.policy_delay != 0 {
             return None;
         }
-        let action = self.actor.net.forward(&batch.obs);
+        if self.critic_updates <= self.settings.actor_burn_in {
+            // The critics' targets follow on their schedule; the actor waits.
+            self.critics.soft_update(self.settings.tau);
+            return None;
+        }
+        let (action, residual) = self.actor.net.forward_parts(&batch.obs);
         let q1 = &self.critics.q_all(&batch.obs, &action)[0];
-        let loss = -q1.mean(Kind::Float);
+        let loss = actor_objective(q1, residual.as_ref(), self.settings.residual_alpha);
         self.actor.step(&loss);
         self.actor.soft_update(self.settings.tau);
         self.critics.soft_update(self.settings.tau);

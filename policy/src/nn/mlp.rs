@@ -23,6 +23,10 @@ pub enum OutputActivation {
 pub struct Mlp {
     layers: Vec<nn::Linear>,
     output: OutputActivation,
+    /// A fixed linear skip `[out, in]` added to the output layer's pre-activation (the actor's
+    /// action prior, `crate::prior`) as `atanh(speed u / max(1, |u|_inf))`, `u = P x`, stored
+    /// as the non-trainable parameters `prior.weight` (`P`) and `prior.speed` (`[1]`).
+    prior: Option<(Tensor, Tensor)>,
 }
 
 impl Mlp {
@@ -54,7 +58,39 @@ impl Mlp {
                 layer
             })
             .collect();
-        Mlp { layers, output }
+        Mlp {
+            layers,
+            output,
+            prior: None,
+        }
+    }
+
+    /// Adds the fixed skip `atanh(speed u / max(1, |u|_inf))`, `u = p x` (`p` row-major `[out,
+    /// in]`), under `path / "prior"` and zeroes the output layer, so that the network starts as
+    /// the prior exactly (with a tanh output: `speed u / max(1, |u|_inf)`) and learns a
+    /// correction to it.
+    pub fn with_prior(mut self, path: &nn::Path<'_>, p: &[f32], speed: f64) -> Mlp {
+        let input = self.layers[0].ws.size()[1];
+        let last = self.layers.last_mut().expect("an MLP has layers");
+        let output = last.ws.size()[0];
+        assert_eq!(
+            p.len() as i64,
+            output * input,
+            "the prior must be [out, in]"
+        );
+        let weight = (path / "prior").zeros_no_train("weight", &[output, input]);
+        let speed_t = (path / "prior").zeros_no_train("speed", &[1]);
+        tch::no_grad(|| {
+            let _ = last.ws.zero_();
+            if let Some(bs) = last.bs.as_mut() {
+                let _ = bs.zero_();
+            }
+            let mut w = weight.shallow_clone();
+            w.copy_(&Tensor::from_slice(p).view([output, input]));
+            let _ = speed_t.shallow_clone().fill_(speed);
+        });
+        self.prior = Some((weight, speed_t));
+        self
     }
 
     /// Number of linear layers.
@@ -70,20 +106,47 @@ impl Mlp {
             .fold(x.shallow_clone(), |h, layer| layer.forward(&h).relu())
     }
 
-    /// The output layer applied to [`Mlp::features`], before the output activation.
-    pub fn head(&self, features: &Tensor) -> Tensor {
-        self.layers
+    /// The output layer applied to [`Mlp::features`] of `x`, plus the prior's skip from `x`,
+    /// before the output activation.
+    pub fn head(&self, features: &Tensor, x: &Tensor) -> Tensor {
+        self.head_parts(features, x).0
+    }
+
+    /// [`Mlp::head`] and, with a prior, the learned part of it (the output layer's value
+    /// without the prior's skip): the residual the actor adds to the prior.
+    pub fn head_parts(&self, features: &Tensor, x: &Tensor) -> (Tensor, Option<Tensor>) {
+        let learned = self
+            .layers
             .last()
             .expect("an MLP has layers")
-            .forward(features)
+            .forward(features);
+        match &self.prior {
+            Some((p, speed)) => {
+                let u = x.linear::<Tensor>(p, None);
+                let scale = u
+                    .abs()
+                    .amax([1i64].as_slice(), true)
+                    .clamp_min(1.0)
+                    .detach();
+                let skip = (u / scale * speed).atanh();
+                (&learned + skip, Some(learned))
+            }
+            None => (learned, None),
+        }
+    }
+
+    /// The output for `x` and, with a prior, the residual ([`Mlp::head_parts`]).
+    pub fn forward_parts(&self, x: &Tensor) -> (Tensor, Option<Tensor>) {
+        let (y, residual) = self.head_parts(&self.features(x), x);
+        let y = match self.output {
+            OutputActivation::Identity => y,
+            OutputActivation::Tanh => y.tanh(),
+        };
+        (y, residual)
     }
 
     /// The network's output for a batch `x` of shape `[n, dims[0]]`.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        let y = self.head(&self.features(x));
-        match self.output {
-            OutputActivation::Identity => y,
-            OutputActivation::Tanh => y.tanh(),
-        }
+        self.forward_parts(x).0
     }
 }

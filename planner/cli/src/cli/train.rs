@@ -90,6 +90,16 @@ pub struct TrainArgs {
     /// `--scenes` family (a seed of their own), after training; 0: none.
     #[arg(long, default_value_t = 0)]
     pub sweep: usize,
+    /// Give every actor the fixed action prior `tanh(MLP(s) + P s)`, `P s` the joint offset
+    /// to the nearest IK goal in step units (prophet_policy::prior; a departure from the paper).
+    #[arg(long)]
+    pub prior: bool,
+    /// With `--prior`: critic updates before the first actor update.
+    #[arg(long, default_value_t = 2_000)]
+    pub burn_in: u64,
+    /// With `--prior`: TD3+BC's alpha, the critic's weight against the residual's size.
+    #[arg(long, default_value_t = 2.5)]
+    pub residual_alpha: f64,
     /// Train nothing: run the sweep (`--sweep`, default 500 then) on the checkpoint folder DIR.
     #[arg(long, value_name = "DIR")]
     pub evaluate: Option<PathBuf>,
@@ -246,6 +256,7 @@ mod with_libtorch {
     use prophet_policy::checkpoint::{learner_arrays, write_checkpoint, PolicyManifest};
     use prophet_policy::eds::{DualMemory, EdsSettings};
     use prophet_policy::memory::{FifoBank, ReplayMemory, Transition};
+    use prophet_policy::prior::ActionPrior;
     use prophet_policy::reward::{CorSettings, RewardSettings, SparseSettings};
     use prophet_policy::train::{
         evaluate, plot_curve, train_with, write_curve_csv, write_episodes_csv, Evaluation,
@@ -418,7 +429,7 @@ mod with_libtorch {
                     format!("--hidden {:?}: comma-separated layer widths", args.hidden),
                 )
             })?;
-        let learner_settings = LearnerSettings {
+        let mut learner_settings = LearnerSettings {
             hidden,
             ..LearnerSettings::default()
         };
@@ -452,6 +463,17 @@ mod with_libtorch {
         )?;
         let mut env = arm.training()?;
         let (obs_dim, action_dim) = (env.observation_dim(), env.action_dim());
+        if args.prior {
+            let config = arm.training_config();
+            learner_settings.action_prior = Some(ActionPrior::joint_offset(
+                action_dim,
+                config.observation.joint_offset_scale,
+                &config.max_joint_step,
+            ));
+            learner_settings.actor_burn_in = args.burn_in;
+            learner_settings.residual_alpha = args.residual_alpha;
+            learner_settings.validate().map_err(|e| bad(e.kind(), &e))?;
+        }
         let started = Instant::now();
 
         let expert = if method.wants_demonstrations() {
