@@ -80,7 +80,7 @@ pub struct Hull {
 }
 
 /// Cells per side of each face of a hull's cube map of starting vertices.
-const START_CELLS: usize = 8;
+const START_CELLS: usize = 16;
 
 /// The cube-map cell of a direction: (face, row, column), `None` for a zero or NaN direction.
 #[inline]
