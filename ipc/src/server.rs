@@ -397,9 +397,6 @@ impl Worker {
             _ => &self.blank,
         };
         let status = send(&active, id, kind, &answer, template, t0);
-        // A client polling on this core gets it now rather than when this worker next polls
-        // (with two workers and a client on two cores, one core holds two of them).
-        std::thread::yield_now();
         let latency = t0.elapsed();
         self.stats.record(
             status,
@@ -414,6 +411,10 @@ impl Worker {
             us = latency.as_secs_f64() * 1e6,
             "answered"
         );
+        // A client polling on this core gets the answer now rather than when this worker next
+        // polls (with two workers and a client on two cores, one core holds two of them); the
+        // counters are recorded first, so that a stats request right after sees this one.
+        std::thread::yield_now();
         self.answered = Some(answer);
     }
 
