@@ -123,7 +123,7 @@ class Response(ctypes.Structure):
         ("goal_index", ctypes.c_int32),
         ("candidates", ctypes.c_uint32),
         ("waypoints", ctypes.c_uint32),
-        ("_reserved", ctypes.c_uint32),
+        ("goal_failures", ctypes.c_uint32),
         ("min_clearance", ctypes.c_double),
         ("duration", ctypes.c_double),
         ("timings", Timings),

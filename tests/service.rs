@@ -412,6 +412,21 @@ fn every_malformed_request_gets_its_typed_error_and_the_server_keeps_serving() {
         assert_eq!(reply.status, *status, "{name}: {}", reply.detail);
         assert!(!reply.detail.is_empty(), "{name}: a detail text");
         assert!(reply.points.is_empty(), "{name}: no trajectory");
+        if *status == Status::InvalidGoal {
+            // Goal 0 is beyond the joint limits, goal 1 out of reach: the per-goal reasons
+            // agree with the detail text.
+            assert!(reply.detail.contains("goal 0: invalid"), "{}", reply.detail);
+            assert!(
+                reply.detail.contains("goal 1: unreachable"),
+                "{}",
+                reply.detail
+            );
+            assert_eq!(reply.goal_failure(0), Some(GoalFailureKind::Invalid));
+            assert_eq!(reply.goal_failure(1), Some(GoalFailureKind::Unreachable));
+            assert_eq!(reply.goal_failure(2), None);
+        } else {
+            assert_eq!(reply.goal_failures, 0, "{name}: no per-goal reasons");
+        }
         // The next request is served normally.
         let t = c
             .plan(&valid_request(id + 1))
@@ -491,6 +506,10 @@ fn updates_apply_all_or_none_and_later_plans_see_them() {
         }
         other => panic!("{other:?}"),
     }
+    plan.id = 6;
+    let reply = c.call(&plan).unwrap();
+    assert_eq!(reply.status, Status::InvalidGoal);
+    assert_eq!(reply.goal_failure(0), Some(GoalFailureKind::InCollision));
     // Removing it through `prophet client --update FILE` makes the goal reachable again.
     let dir = std::env::temp_dir().join(format!("prophet-service-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -12,8 +12,8 @@ use serde_json::{json, Value};
 
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::messages::{
-    read_str, Request, RequestKind, Response, Stats, Status, Timings, TrajectoryPoint, MAX_CHUNKS,
-    MAX_DOF, MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+    read_str, GoalFailureKind, Request, RequestKind, Response, Stats, Status, Timings,
+    TrajectoryPoint, MAX_CHUNKS, MAX_DOF, MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
 };
 use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
 
@@ -118,6 +118,9 @@ pub struct Reply {
     pub id: u64,
     pub status: Status,
     pub detail: String,
+    /// Status `invalid_goal`: each goal's reason, two bits per goal (see
+    /// [`Reply::goal_failure`]).
+    pub goal_failures: u32,
     pub goal_index: Option<usize>,
     pub candidates: u32,
     pub waypoints: u32,
@@ -129,6 +132,14 @@ pub struct Reply {
     pub joint_names: Vec<String>,
     pub dof: usize,
     pub points: Vec<TrajectoryPoint>,
+}
+
+impl Reply {
+    /// Why goal `goal` could not be used (status `invalid_goal`; `None` otherwise or when
+    /// the server gave no reason).
+    pub fn goal_failure(&self, goal: usize) -> Option<GoalFailureKind> {
+        GoalFailureKind::of(self.goal_failures, goal)
+    }
 }
 
 /// One point of a [`Trajectory`] (radians, rad/s, rad/s^2, seconds).
@@ -438,6 +449,7 @@ impl Assembly {
                 id,
                 status,
                 detail: read_str(&r.detail).unwrap_or("").to_string(),
+                goal_failures: r.goal_failures,
                 goal_index: usize::try_from(r.goal_index).ok(),
                 candidates: r.candidates,
                 waypoints: r.waypoints,

@@ -15,7 +15,7 @@ pub mod service;
 pub mod stats;
 
 pub use client::{Client, ClientError, ClientSettings, Trajectory};
-pub use messages::{Goal, ObstacleUpdate, Request, RequestKind, Response, Status};
+pub use messages::{Goal, GoalFailureKind, ObstacleUpdate, Request, RequestKind, Response, Status};
 pub use scenes::SceneRegistry;
 pub use server::{serve, DefaultPlanners, PlannerFactory, ServerHandle, ServerSettings};
 pub use service::DEFAULT_SERVICE;

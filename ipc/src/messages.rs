@@ -447,7 +447,9 @@ pub struct Response {
     /// Joint-goal candidates the planner tried, and waypoints of the certified geometric path.
     pub candidates: u32,
     pub waypoints: u32,
-    pub _reserved: u32,
+    /// Status [`Status::InvalidGoal`] only: why each goal could not be used, two bits per
+    /// goal ([`GoalFailureKind::of`]); 0 in every other answer.
+    pub goal_failures: u32,
     /// Smallest exact clearance along the certified trajectory (m; NaN when none).
     pub min_clearance: f64,
     /// Trajectory duration (s).
@@ -481,7 +483,7 @@ impl Default for Response {
             goal_index: -1,
             candidates: 0,
             waypoints: 0,
-            _reserved: 0,
+            goal_failures: 0,
             min_clearance: f64::NAN,
             duration: 0.0,
             timings: Timings::default(),
@@ -504,6 +506,53 @@ pub fn fixed_str<const N: usize>(s: &str) -> [u8; N] {
     }
     out[..end].copy_from_slice(&s.as_bytes()[..end]);
     out
+}
+
+/// Why one goal of an `invalid_goal` answer could not be used, as `Response::goal_failures`
+/// carries it: two bits per goal, goal `i` in bits `2i` and `2i + 1` (16 goals fill the 32
+/// bits), 0 when no reason is given (a server older than the field sent 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum GoalFailureKind {
+    /// No IK solution within the joint limits.
+    Unreachable = 1,
+    /// Every IK solution (or the joint goal) is closer than the clearance to something.
+    InCollision = 2,
+    /// A joint goal outside the joint limits or of the wrong length.
+    Invalid = 3,
+}
+
+impl GoalFailureKind {
+    /// Goal `goal`'s reason in a `goal_failures` word (`None` beyond goal 15 or when 0).
+    pub fn of(goal_failures: u32, goal: usize) -> Option<GoalFailureKind> {
+        if goal >= MAX_GOALS {
+            return None;
+        }
+        match (goal_failures >> (2 * goal)) & 0b11 {
+            1 => Some(GoalFailureKind::Unreachable),
+            2 => Some(GoalFailureKind::InCollision),
+            3 => Some(GoalFailureKind::Invalid),
+            _ => None,
+        }
+    }
+
+    /// The word for goals `0, 1, ...` with these reasons (those beyond goal 15 are dropped).
+    pub fn word(kinds: impl IntoIterator<Item = Option<GoalFailureKind>>) -> u32 {
+        kinds
+            .into_iter()
+            .take(MAX_GOALS)
+            .enumerate()
+            .fold(0, |w, (i, k)| w | (k.map_or(0, |k| k as u32) << (2 * i)))
+    }
+
+    /// A short machine-readable name.
+    pub fn kind(self) -> &'static str {
+        match self {
+            GoalFailureKind::Unreachable => "unreachable",
+            GoalFailureKind::InCollision => "in_collision",
+            GoalFailureKind::Invalid => "invalid",
+        }
+    }
 }
 
 /// The text of a NUL-padded array; `None` when it is not UTF-8.
@@ -614,7 +663,7 @@ pub fn layout() -> Vec<LayoutRow> {
             goal_index,
             candidates,
             waypoints,
-            _reserved,
+            goal_failures,
             min_clearance,
             duration,
             timings,

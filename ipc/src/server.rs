@@ -31,8 +31,8 @@ use tracing::{debug, info, warn};
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::decode::{check_joint_counts, decode, Decoded, RequestError};
 use crate::messages::{
-    fixed_str, Request, RequestKind, Response, Stats, Status, Timings, KIND_LEN, MAX_DOF,
-    MAX_POINTS, NAME_LEN, POINTS_PER_CHUNK, SOURCE_LEN,
+    fixed_str, GoalFailureKind, Request, RequestKind, Response, Stats, Status, Timings, KIND_LEN,
+    MAX_DOF, MAX_POINTS, NAME_LEN, POINTS_PER_CHUNK, SOURCE_LEN,
 };
 use crate::scenes::SceneRegistry;
 use crate::service::{open_or_create, ServiceError, DEFAULT_SERVICE};
@@ -523,6 +523,15 @@ fn failure_text(i: usize, f: &GoalFailure) -> String {
     }
 }
 
+fn failure_kind(f: &GoalFailure) -> Option<GoalFailureKind> {
+    match f {
+        GoalFailure::Unreachable { .. } => Some(GoalFailureKind::Unreachable),
+        GoalFailure::InCollision { .. } => Some(GoalFailureKind::InCollision),
+        GoalFailure::Invalid { .. } => Some(GoalFailureKind::Invalid),
+        _ => None,
+    }
+}
+
 /// The status and detail of an answer, and the trajectory when solved.
 fn outcome(answer: &Answer) -> (Status, String) {
     match answer {
@@ -611,6 +620,9 @@ fn send(
         if let Answer::Planned { result, .. } = answer {
             r.timings = timings(result, t0);
             r.candidates = result.candidates as u32;
+            if let PlanStatus::InvalidGoal { failures } = &result.status {
+                r.goal_failures = GoalFailureKind::word(failures.iter().map(failure_kind));
+            }
         }
         if let Err(e) = r.send() {
             debug!(id, error = ?e, "answer not delivered");
