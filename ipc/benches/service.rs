@@ -14,6 +14,9 @@
 //! the per-request difference (the round trip minus the planner's own time inside the server
 //! for that same request) and the difference of the two p50s, with the spread of both over the
 //! rounds.
+//!
+//! `PROPHET_IPC_BENCH_PLACEMENT=1` adds, round by round, how many server workers last ran on the
+//! client's CPU (sampled from `/proc` every 50 requests, outside the timing).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -202,14 +205,51 @@ fn ipc_plan(c: &mut Client, r: &Request) -> (f64, f64, f64) {
     (rt, answer.timings.total_us, answer.timings.server_us)
 }
 
-/// What IPC adds to in-process planning, in rounds (module doc).
-fn overhead_rounds(c: &mut Client, inproc: &InProcess, rounds: u64, per_round: u64) {
+/// The CPU a thread last ran on (`/proc/.../stat`, field 39).
+fn last_cpu(stat_path: &str) -> Option<usize> {
+    let stat = std::fs::read_to_string(stat_path).ok()?;
+    let after = &stat[stat.rfind(')')? + 2..];
+    after.split_whitespace().nth(36)?.parse().ok()
+}
+
+/// How many of the server's worker threads last ran on the CPU this thread last ran on.
+fn workers_on_my_cpu(server_pid: u32) -> usize {
+    let Some(mine) = last_cpu("/proc/thread-self/stat") else {
+        return 0;
+    };
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{server_pid}/task")) else {
+        return 0;
+    };
+    tasks
+        .flatten()
+        .filter(|t| {
+            std::fs::read_to_string(t.path().join("comm"))
+                .is_ok_and(|c| c.starts_with("prophet-worker"))
+        })
+        .filter(|t| last_cpu(&t.path().join("stat").to_string_lossy()) == Some(mine))
+        .count()
+}
+
+/// What IPC adds to in-process planning, in rounds (module doc). With `placement` (the
+/// server's pid), also how many workers shared the client's CPU, round by round.
+fn overhead_rounds(
+    c: &mut Client,
+    inproc: &InProcess,
+    rounds: u64,
+    per_round: u64,
+    placement: Option<u32>,
+) {
     let start = inproc.scene.start.clone();
     let mut all: Vec<Pair> = Vec::new();
     let (mut round_added, mut round_diff) = (Vec::new(), Vec::new());
+    let mut round_sharing = Vec::new();
     for round in 0..rounds {
         let mut this = Vec::new();
+        let mut sharing = Vec::new();
         for k in 0..per_round + 20 {
+            if let Some(pid) = placement.filter(|_| k % 50 == 0) {
+                sharing.push(workers_on_my_cpu(pid));
+            }
             let id = round * 1_000_000 + k;
             let r = near_start_request(&start, id);
             let (inp, (rt, planner, server)) = if k % 2 == 0 {
@@ -234,7 +274,20 @@ fn overhead_rounds(c: &mut Client, inproc: &InProcess, rounds: u64, per_round: u
         let rts: Vec<f64> = this.iter().map(|p| p.rt).collect();
         let inps: Vec<f64> = this.iter().map(|p| p.inproc).collect();
         round_diff.push(p50(&rts) - p50(&inps));
+        if !sharing.is_empty() {
+            round_sharing.push((
+                p50(&added),
+                sharing.iter().sum::<usize>() as f64 / sharing.len() as f64,
+            ));
+        }
         all.extend(this);
+    }
+    if !round_sharing.is_empty() {
+        let text: Vec<String> = round_sharing
+            .iter()
+            .map(|(p, w)| format!("{p:.1} us / {w:.2}"))
+            .collect();
+        println!("  placement by round (p50 of IPC adds / server workers on the client's CPU at 1 in 50 requests): {}", text.join(", "));
     }
     let col = |f: fn(&Pair) -> f64| all.iter().map(f).collect::<Vec<f64>>();
     let (i50, i99, _) = percentiles(&col(|p| p.inproc));
@@ -539,7 +592,9 @@ fn main() {
 
             // 3. What IPC adds to in-process planning of the same near-start joint goals.
             let (rounds, per_round) = if test_mode { (2, 50) } else { (20, n / 20) };
-            overhead_rounds(&mut c, &inproc, rounds, per_round);
+            let placement =
+                std::env::var_os("PROPHET_IPC_BENCH_PLACEMENT").map(|_| server.child.id());
+            overhead_rounds(&mut c, &inproc, rounds, per_round, placement);
             overhead_blocks(&mut c, &inproc, rounds, per_round, 50);
         }
         // 4. Throughput: 4 client threads, each its own client port, near-start goals.
