@@ -188,11 +188,11 @@ fn every_actor_checkpoint_matches_a_plain_forward_over_its_arrays() {
 #[test]
 fn sac_log_density_is_the_tanh_squashed_gaussian_density() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let actor = GaussianActor::new(4, &[12], 2, 3e-4, &mut rng);
+    let actor = GaussianActor::new(4, &[12], 2, 3e-4, None, &mut rng);
     let obs = Tensor::from_slice(&[0.3f32, -0.2, 0.8, 0.1, -0.5, 0.4, 0.0, 0.9]).view([2, 4]);
     let sample = tch::no_grad(|| actor.sample(&obs, &mut rng));
     let features = actor.net.features(&obs);
-    let mean = values(&actor.net.head(&features));
+    let mean = values(&actor.net.head(&features, &obs));
     let log_std = values(&tch::nn::Module::forward(&actor.log_std, &features));
     let action = values(&sample.action);
     let log_prob = values(&sample.log_prob);
