@@ -7,7 +7,7 @@ use tch::{nn::VarStore, Tensor};
 use super::batch::BatchTensors;
 pub use super::critic::CriticTarget;
 use super::settings::{Algo, LearnerError, LearnerSettings};
-use super::{Ddpg, Sac, Td3};
+use super::{Deterministic, Sac};
 use crate::memory::Batch;
 
 /// The losses of one update.
@@ -198,8 +198,8 @@ pub fn build_actor_critic(
     }
     let s = settings.clone();
     Ok(match algo {
-        Algo::Ddpg => Box::new(Ddpg::new(observation_dim, action_dim, s, rng)),
-        Algo::Td3 => Box::new(Td3::new(observation_dim, action_dim, s, rng)),
+        Algo::Ddpg => Box::new(Deterministic::ddpg(observation_dim, action_dim, s, rng)),
+        Algo::Td3 => Box::new(Deterministic::td3(observation_dim, action_dim, s, rng)),
         Algo::Sac => Box::new(Sac::new(observation_dim, action_dim, s, rng)),
     })
 }

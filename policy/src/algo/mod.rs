@@ -13,21 +13,19 @@
 pub mod actor;
 pub mod batch;
 pub mod critic;
-pub mod ddpg;
+pub mod deterministic;
 pub mod imitation;
 pub mod learner;
 pub mod noise;
 pub mod pac;
 pub mod sac;
 pub mod settings;
-pub mod td3;
 
 pub use batch::BatchTensors;
-pub use ddpg::Ddpg;
+pub use deterministic::Deterministic;
 pub use learner::{build, build_actor_critic, ActorCritic, CriticTarget, Learner, UpdateStats};
 pub use sac::Sac;
 pub use settings::{Algo, LearnerError, LearnerSettings};
-pub use td3::Td3;
 
 pub use rand::SeedableRng;
 pub use rand_chacha::ChaCha8Rng;
