@@ -28,7 +28,7 @@
 //! parameter the optimiser can change), and it is part of the checkpoint (`actor.prior.weight`,
 //! a dense `[action_dim, observation_dim]` matrix, and `actor.prior.speed`, `[1]`), so PyTorch and the backend-free inference
 //! compute the same actor. Off by default in [`crate::algo::LearnerSettings`]; `prophet train`
-//! switches it on for the arm (`--prior`, default on). See docs/paper-notes.md.
+//! switches it on with `--prior` (off by default there too). See docs/paper-notes.md.
 
 use serde::{Deserialize, Serialize};
 
