@@ -415,23 +415,11 @@ fn tetrahedron(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::random_dir;
     use parry3d_f64::math::Rot3;
     use parry3d_f64::shape::{Ball, Cuboid};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn random_dir(rng: &mut ChaCha8Rng) -> Vector {
-        loop {
-            let v = Vector::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            if v.length() > 0.1 && v.length() < 1.0 {
-                return v.normalize();
-            }
-        }
-    }
 
     #[test]
     fn two_balls_get_their_centre_distance_minus_the_radii() {

@@ -12,6 +12,8 @@ pub mod repair;
 pub mod scene;
 pub mod segment;
 pub mod shape;
+#[cfg(test)]
+mod test_util;
 pub mod trajectory;
 pub mod world;
 

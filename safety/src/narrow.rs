@@ -645,21 +645,9 @@ pub(crate) fn contact_mesh(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_util::random_dir;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn random_dir(rng: &mut ChaCha8Rng) -> Vector {
-        loop {
-            let v = Vector::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            if v.length() > 0.1 && v.length() < 1.0 {
-                return v.normalize();
-            }
-        }
-    }
 
     #[test]
     fn hill_climbing_finds_the_same_support_value_as_a_full_scan() {
