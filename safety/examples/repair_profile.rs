@@ -9,40 +9,10 @@
 use std::time::Instant;
 
 use prophet_safety::repair::{repair, RepairSettings, RepairStatus};
-use rand::{Rng, SeedableRng};
 
 #[allow(dead_code, unused_imports)]
 #[path = "../tests/repair_ur10.rs"]
 mod repair_ur10;
-
-/// A 20-waypoint straight UR10 path (0.05 rad largest joint motion per segment) that is unsafe
-/// (as `benches/repair.rs`).
-fn ur10_case(seed: u64) -> (prophet_safety::CollisionWorld, Vec<Vec<f64>>) {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let world = repair_ur10::scene(&mut rng, seed, 2 + (seed as usize) % 4);
-    loop {
-        let a = repair_ur10::free_configuration(&mut rng, &world).expect("free configuration");
-        let direction: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let largest = direction.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-        let path: Vec<Vec<f64>> = (0..20)
-            .map(|i| {
-                let s = 0.05 * i as f64 / largest;
-                a.iter().zip(&direction).map(|(x, d)| x + s * d).collect()
-            })
-            .collect();
-        let (lower, upper) = world.limits();
-        let b = &path[19];
-        if (0..6).any(|j| b[j] < lower[j] || b[j] > upper[j])
-            || world.clearance(b).distance < 0.015
-            || world
-                .segment_is_safe(&path[0], b, repair_ur10::MARGIN)
-                .is_safe()
-        {
-            continue;
-        }
-        return (world, path);
-    }
-}
 
 fn main() {
     let rounds: usize = std::env::args()
@@ -58,7 +28,7 @@ fn main() {
     let mut seed = 0;
     while cases.len() < 8 {
         seed += 1;
-        let (world, path) = ur10_case(seed);
+        let (world, path) = repair_ur10::ur10_bench_case(seed);
         let result = repair(&world, &path, repair_ur10::MARGIN, &settings).expect("repair");
         if result.status == RepairStatus::Repaired {
             cases.push((seed, world, path));
@@ -77,7 +47,10 @@ fn main() {
         let mut t = times[k].clone();
         t.sort_by(f64::total_cmp);
         let median = t.get(t.len() / 2).copied().unwrap_or(f64::NAN);
-        println!("case seed {seed}: median {median:.3} ms over {} runs", t.len());
+        println!(
+            "case seed {seed}: median {median:.3} ms over {} runs",
+            t.len()
+        );
     }
     let mut medians: Vec<f64> = times
         .iter()

@@ -76,6 +76,35 @@ pub fn free_configuration(rng: &mut ChaCha8Rng, world: &CollisionWorld) -> Optio
 
 /// A straight path of 10 waypoints between free configurations whose straight segment is unsafe
 /// and at most 2.5 rad long in every joint (a local repair problem, not a global plan).
+/// The repair benchmark's UR10 case of `seed` (benches/repair.rs "ur10 20-waypoint window" and
+/// examples/repair_profile.rs, which include this file): a 20-waypoint straight path (0.05 rad
+/// largest joint motion per segment) in the seed's scene that is unsafe.
+#[allow(dead_code)]
+pub fn ur10_bench_case(seed: u64) -> (CollisionWorld, Vec<Vec<f64>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let world = scene(&mut rng, seed, 2 + (seed as usize) % 4);
+    loop {
+        let a = free_configuration(&mut rng, &world).expect("free configuration");
+        let direction: Vec<f64> = (0..6).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let largest = direction.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+        let path: Vec<Vec<f64>> = (0..20)
+            .map(|i| {
+                let s = 0.05 * i as f64 / largest;
+                a.iter().zip(&direction).map(|(x, d)| x + s * d).collect()
+            })
+            .collect();
+        let (lower, upper) = world.limits();
+        let b = &path[19];
+        if (0..6).any(|j| b[j] < lower[j] || b[j] > upper[j])
+            || world.clearance(b).distance < 0.015
+            || world.segment_is_safe(&path[0], b, MARGIN).is_safe()
+        {
+            continue;
+        }
+        return (world, path);
+    }
+}
+
 fn unsafe_path(rng: &mut ChaCha8Rng, world: &CollisionWorld) -> Option<Vec<Vec<f64>>> {
     for _ in 0..200 {
         let a = free_configuration(rng, world)?;
