@@ -257,12 +257,7 @@ impl CollisionWorld {
                 );
                 let c = obs.sphere.0;
                 let guess = guess.unwrap_or_else(|| c - closest_on_segment(c, a, e));
-                match warm {
-                    Some(w) => {
-                        narrow::contact_warm(pose, &body.convex, &obs.world, core, cutoff, guess, w)
-                    }
-                    None => narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess),
-                }
+                narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess, warm)
             }
             // Non-convex mesh: the same narrow phase per triangle (`narrow::contact_mesh`).
             None => match obs.shape.as_trimesh() {
@@ -347,25 +342,15 @@ impl CollisionWorld {
             let (x, y) = segment_segment_points(a1, b1, a2, b2);
             y - x
         });
-        match warm {
-            Some(w) => narrow::contact_warm(
-                &s.poses[i],
-                &a.convex,
-                &s.poses[j],
-                &b.convex,
-                cutoff,
-                guess,
-                w,
-            ),
-            None => narrow::contact(
-                &s.poses[i],
-                &a.convex,
-                &s.poses[j],
-                &b.convex,
-                cutoff,
-                guess,
-            ),
-        }
+        narrow::contact(
+            &s.poses[i],
+            &a.convex,
+            &s.poses[j],
+            &b.convex,
+            cutoff,
+            guess,
+            warm,
+        )
     }
 
     pub(crate) fn witness(&self, a: usize, b: Body, h: &Hit) -> Witness {

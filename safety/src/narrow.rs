@@ -399,7 +399,10 @@ pub(crate) fn gap_along(pos1: &Pose, a: &Convex, pos2: &Pose, b: &Convex, n: Vec
 ///
 /// `guess` (world frame, any length) is where GJK starts looking: the direction from `a`
 /// towards `b` (for instance between their bounding volumes' closest points); the result does
-/// not depend on it beyond rounding, only the number of iterations does.
+/// not depend on it beyond rounding, only the number of iterations does. With `warm` it starts
+/// from the pair's last simplex there (when it holds one; `guess` otherwise) and leaves the new
+/// one: the result is the same certified lower bound whatever `warm` holds.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn contact(
     pos1: &Pose,
     a: &Convex,
@@ -407,6 +410,7 @@ pub(crate) fn contact(
     b: &Convex,
     cutoff: f64,
     guess: Vector,
+    warm: Option<&mut WarmStart>,
 ) -> Option<Hit> {
     contact_of(
         pos1,
@@ -417,33 +421,7 @@ pub(crate) fn contact(
         b.radius,
         cutoff,
         guess,
-        None,
-    )
-}
-
-/// [`contact`] warm-started from the pair's last simplex in `warm` (when it holds one; `guess`
-/// otherwise), leaving the new one there. The result is the same certified lower bound
-/// whatever `warm` holds; only the number of GJK iterations depends on it.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn contact_warm(
-    pos1: &Pose,
-    a: &Convex,
-    pos2: &Pose,
-    b: &Convex,
-    cutoff: f64,
-    guess: Vector,
-    warm: &mut WarmStart,
-) -> Option<Hit> {
-    contact_of(
-        pos1,
-        a.support(),
-        a.radius,
-        pos2,
-        b.support(),
-        b.radius,
-        cutoff,
-        guess,
-        Some(warm),
+        warm,
     )
 }
 
@@ -732,7 +710,7 @@ mod tests {
             let shift = rng.random_range(-0.1..0.1);
             let p1 = Pose::translation(0.0, 0.0, 0.0);
             let p2 = Pose::translation(0.3, shift, 0.0);
-            let h = contact(&p1, &cyl, &p2, &cyl, 1.0, Vector::ZERO).unwrap();
+            let h = contact(&p1, &cyl, &p2, &cyl, 1.0, Vector::ZERO, None).unwrap();
             assert!(h.dist <= 0.2 + 1e-12, "{}", h.dist);
             assert!(h.dist >= 0.2 - 1e-7, "{}", h.dist);
         }
@@ -750,6 +728,7 @@ mod tests {
             &cap,
             10.0,
             Vector::ZERO,
+            None,
         )
         .unwrap();
         assert!((h.dist - 0.7).abs() < 1e-12, "{}", h.dist);
@@ -764,6 +743,7 @@ mod tests {
             &cap,
             10.0,
             Vector::ZERO,
+            None,
         )
         .unwrap();
         assert!((h.dist + 0.05).abs() < 1e-9, "{}", h.dist);
@@ -775,6 +755,7 @@ mod tests {
             &cap,
             1.0,
             Vector::Y,
+            None,
         )
         .is_none());
     }
@@ -790,6 +771,7 @@ mod tests {
             &b,
             1.0,
             Vector::X,
+            None,
         )
         .unwrap();
         assert!((h.dist + 0.1).abs() < 1e-9, "{}", h.dist);
@@ -898,7 +880,7 @@ mod tests {
                 random_dir(&mut rng) * rng.random_range(0.0..1.0),
                 rot(&mut rng),
             );
-            let h = contact(&p1, a, &p2, b, 10.0, Vector::ZERO).unwrap();
+            let h = contact(&p1, a, &p2, b, 10.0, Vector::ZERO, None).unwrap();
             let n = random_dir(&mut rng);
             assert!(gap_along(&p1, a, &p2, b, n) <= h.dist + 1e-9);
             let on_normal = gap_along(&p1, a, &p2, b, h.n);
