@@ -82,20 +82,16 @@ fn ur10_benches(c: &mut Criterion) {
         window_padding: 19,
         ..RepairSettings::default()
     };
-    let mut cases = Vec::new();
-    let mut seed = 0;
-    while cases.len() < 8 {
-        seed += 1;
-        let (world, path) = repair_ur10::ur10_bench_case(seed);
-        let result = repair(&world, &path, repair_ur10::MARGIN, &settings).unwrap();
-        eprintln!(
-            "ur10 case seed {seed}: {:?}, {} QP solves, {:?}",
-            result.status, result.iterations, result.elapsed
-        );
-        if result.status == RepairStatus::Repaired {
-            cases.push((world, path));
-        }
-    }
+    let cases: Vec<_> = repair_ur10::ur10_bench_cases(&settings)
+        .into_iter()
+        .map(|(seed, world, path, result)| {
+            eprintln!(
+                "ur10 case seed {seed}: {:?}, {} QP solves, {:?}",
+                result.status, result.iterations, result.elapsed
+            );
+            (world, path)
+        })
+        .collect();
     let mut i = 0;
     c.bench_function("repair ur10 20-waypoint window", |b| {
         b.iter(|| {

@@ -24,42 +24,27 @@ fn main() {
         max_time: std::time::Duration::from_secs(1000),
         ..RepairSettings::default()
     };
-    let mut cases = Vec::new();
-    let mut seed = 0;
-    while cases.len() < 8 {
-        seed += 1;
-        let (world, path) = repair_ur10::ur10_bench_case(seed);
-        let result = repair(&world, &path, repair_ur10::MARGIN, &settings).expect("repair");
-        if result.status == RepairStatus::Repaired {
-            cases.push((seed, world, path));
-        }
-    }
+    let cases = repair_ur10::ur10_bench_cases(&settings);
     let mut times = vec![Vec::new(); cases.len()];
     for _ in 1..rounds {
-        for (k, (_, world, path)) in cases.iter().enumerate() {
+        for (k, (_, world, path, _)) in cases.iter().enumerate() {
             let start = Instant::now();
             let result = repair(world, path, repair_ur10::MARGIN, &settings).expect("repair");
             times[k].push(start.elapsed().as_secs_f64() * 1e3);
             assert_eq!(result.status, RepairStatus::Repaired);
         }
     }
-    for (k, (seed, _, _)) in cases.iter().enumerate() {
-        let mut t = times[k].clone();
+    let mut medians = Vec::new();
+    for ((seed, ..), t) in cases.iter().zip(&mut times) {
         t.sort_by(f64::total_cmp);
-        let median = t.get(t.len() / 2).copied().unwrap_or(f64::NAN);
-        println!(
-            "case seed {seed}: median {median:.3} ms over {} runs",
-            t.len()
-        );
+        if let Some(&median) = t.get(t.len() / 2) {
+            println!(
+                "case seed {seed}: median {median:.3} ms over {} runs",
+                t.len()
+            );
+            medians.push(median);
+        }
     }
-    let mut medians: Vec<f64> = times
-        .iter()
-        .filter_map(|t| {
-            let mut t = t.clone();
-            t.sort_by(f64::total_cmp);
-            t.get(t.len() / 2).copied()
-        })
-        .collect();
     medians.sort_by(f64::total_cmp);
     if medians.len() == 8 {
         println!(

@@ -105,6 +105,30 @@ pub fn ur10_bench_case(seed: u64) -> (CollisionWorld, Vec<Vec<f64>>) {
     }
 }
 
+/// The repair benchmark's eight UR10 cases: the first eight seeds (from 1) whose
+/// [`ur10_bench_case`] `settings` repair, with the seed and that first repair's result.
+#[allow(dead_code)]
+pub fn ur10_bench_cases(
+    settings: &RepairSettings,
+) -> Vec<(
+    u64,
+    CollisionWorld,
+    Vec<Vec<f64>>,
+    prophet_safety::repair::RepairResult,
+)> {
+    let mut cases = Vec::new();
+    let mut seed = 0;
+    while cases.len() < 8 {
+        seed += 1;
+        let (world, path) = ur10_bench_case(seed);
+        let result = repair(&world, &path, MARGIN, settings).expect("repair");
+        if result.status == RepairStatus::Repaired {
+            cases.push((seed, world, path, result));
+        }
+    }
+    cases
+}
+
 fn unsafe_path(rng: &mut ChaCha8Rng, world: &CollisionWorld) -> Option<Vec<Vec<f64>>> {
     for _ in 0..200 {
         let a = free_configuration(rng, world)?;
