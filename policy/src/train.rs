@@ -301,6 +301,39 @@ impl TrainReport {
     }
 }
 
+/// How one episode ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeEnd {
+    /// Reached, Collided or TimeLimit.
+    pub outcome: Outcome,
+    /// The sum of the episode's rewards.
+    pub total_return: f64,
+    /// Its steps.
+    pub length: u64,
+}
+
+/// Steps `env` from the observation `obs` (of a reset) with `act` until the episode ends.
+pub fn run_episode(
+    env: &mut dyn Environment,
+    mut obs: Vec<f32>,
+    act: &mut dyn FnMut(&[f32]) -> Vec<f32>,
+) -> EpisodeEnd {
+    let (mut total_return, mut length) = (0.0, 0u64);
+    loop {
+        let step = env.step(&act(&obs));
+        total_return += f64::from(step.reward);
+        length += 1;
+        obs = step.observation;
+        if step.outcome != Outcome::Running {
+            return EpisodeEnd {
+                outcome: step.outcome,
+                total_return,
+                length,
+            };
+        }
+    }
+}
+
 /// Runs `episodes` deterministic episodes of `learner` in `env`.
 pub fn evaluate(
     learner: &dyn Learner,
@@ -310,25 +343,14 @@ pub fn evaluate(
 ) -> Evaluation {
     let (mut reached, mut collided, mut total_return, mut total_length) = (0, 0, 0.0, 0u64);
     for _ in 0..episodes {
-        let mut obs = env.reset();
-        loop {
-            let action = learner.act(&obs, false, rng);
-            let step = env.step(&action);
-            total_return += f64::from(step.reward);
-            total_length += 1;
-            obs = step.observation;
-            match step.outcome {
-                Outcome::Running => {}
-                Outcome::Reached => {
-                    reached += 1;
-                    break;
-                }
-                Outcome::Collided => {
-                    collided += 1;
-                    break;
-                }
-                Outcome::TimeLimit => break,
-            }
+        let obs = env.reset();
+        let episode = run_episode(env, obs, &mut |o| learner.act(o, false, rng));
+        total_return += episode.total_return;
+        total_length += episode.length;
+        match episode.outcome {
+            Outcome::Reached => reached += 1,
+            Outcome::Collided => collided += 1,
+            Outcome::Running | Outcome::TimeLimit => {}
         }
     }
     Evaluation {
@@ -538,26 +560,12 @@ pub fn evaluate_every_goal(
             Err(e) => return Err(e),
         }
         for goal in 0..env.scene().goals.len() {
-            let mut obs = env.reset_to(index, goal)?;
+            let obs = env.reset_to(index, goal)?;
             sweep.goals += 1;
-            loop {
-                let step = env.step(&act(&obs));
-                obs = step.observation;
-                match step.outcome {
-                    Outcome::Running => {}
-                    Outcome::Reached => {
-                        sweep.reached += 1;
-                        break;
-                    }
-                    Outcome::Collided => {
-                        sweep.collided += 1;
-                        break;
-                    }
-                    Outcome::TimeLimit => {
-                        sweep.time_limit += 1;
-                        break;
-                    }
-                }
+            match run_episode(&mut *env, obs, act).outcome {
+                Outcome::Reached => sweep.reached += 1,
+                Outcome::Collided => sweep.collided += 1,
+                Outcome::Running | Outcome::TimeLimit => sweep.time_limit += 1,
             }
         }
     }

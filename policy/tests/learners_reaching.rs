@@ -6,7 +6,7 @@ mod learners_point;
 
 use learners_point::PointReach;
 use prophet_policy::algo::{build, Algo, ChaCha8Rng, LearnerSettings};
-use prophet_policy::train::{evaluate, train, TrainSettings};
+use prophet_policy::train::{evaluate, run_episode, train, TrainSettings};
 use prophet_policy::Environment;
 use rand::SeedableRng;
 
@@ -128,18 +128,9 @@ fn arm_success(policy: &mut dyn FnMut(&[f32]) -> Vec<f32>, episodes: usize) -> f
     let mut env = arm::env(arm::HELD_OUT_SEED, 0);
     let mut reached = 0;
     for _ in 0..episodes {
-        let mut obs = env.reset();
-        loop {
-            let s = env.step(&policy(&obs));
-            obs = s.observation;
-            match s.outcome {
-                prophet_policy::Outcome::Running => {}
-                prophet_policy::Outcome::Reached => {
-                    reached += 1;
-                    break;
-                }
-                _ => break,
-            }
+        let obs = env.reset();
+        if run_episode(&mut env, obs, policy).outcome == prophet_policy::Outcome::Reached {
+            reached += 1;
         }
     }
     reached as f64 / episodes as f64
