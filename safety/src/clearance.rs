@@ -235,7 +235,7 @@ impl CollisionWorld {
 
     /// [`Self::body_obstacle`] with GJK's starting direction (world frame) when known, for
     /// instance the pair's normal at a nearby configuration, and the pair's last simplex
-    /// (`narrow::contact_warm`; convex obstacles only) when kept.
+    /// (`narrow::contact`'s warm start; convex obstacles only) when kept.
     #[inline]
     pub(crate) fn body_obstacle_from(
         &self,
