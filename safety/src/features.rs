@@ -196,23 +196,39 @@ impl CollisionWorld {
                         true
                     },
                 );
-                cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-                for &(lb, _, o, _) in &cands {
-                    if prunable(lb, feature.distance) {
-                        break;
-                    }
-                    let o = o as usize;
-                    if let Some(h) = self.body_obstacle(b, &s.poses[b], o, feature.distance) {
-                        if h.dist < feature.distance {
-                            feature.distance = h.dist;
-                            feature.direction = to_vector3(h.n);
-                            feature.obstacle = Some(Body::Obstacle(o));
-                        }
-                    }
-                }
+                self.closest_candidate(b, &s.poses[b], &mut cands, feature);
             }
             s.cands = cands;
         });
+    }
+
+    /// Brings `feature` (body `b` at `pose`) down to the closest of the candidate obstacles
+    /// `cands` (lower bound, _, obstacle, _), tried in the order of their lower bounds until one
+    /// bound passes the best distance; returns the last obstacle that improved it.
+    fn closest_candidate(
+        &self,
+        b: usize,
+        pose: &Pose,
+        cands: &mut [(f64, u32, u32, bool)],
+        feature: &mut LinkFeature,
+    ) -> Option<usize> {
+        cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+        let mut improved = None;
+        for &(lb, _, o, _) in cands.iter() {
+            if prunable(lb, feature.distance) {
+                break;
+            }
+            let o = o as usize;
+            if let Some(h) = self.body_obstacle(b, pose, o, feature.distance) {
+                if h.dist < feature.distance {
+                    feature.distance = h.dist;
+                    feature.direction = to_vector3(h.n);
+                    feature.obstacle = Some(Body::Obstacle(o));
+                    improved = Some(o);
+                }
+            }
+        }
+        improved
     }
 
     /// [`Self::link_features_within`] starting from `warm` and updating it (see the module
@@ -341,20 +357,8 @@ impl CollisionWorld {
                     },
                 );
             }
-            cands.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
-            for &(lb, _, o, _) in &cands {
-                if prunable(lb, feature.distance) {
-                    break;
-                }
-                let o = o as usize;
-                if let Some(h) = self.body_obstacle(b, &pose, o, feature.distance) {
-                    if h.dist < feature.distance {
-                        feature.distance = h.dist;
-                        feature.direction = to_vector3(h.n);
-                        feature.obstacle = Some(Body::Obstacle(o));
-                        warm.last[b] = Some(o as u32);
-                    }
-                }
+            if let Some(o) = self.closest_candidate(b, &pose, &mut cands, feature) {
+                warm.last[b] = Some(o as u32);
             }
             if alone {
                 warm.unmoved[b] = Some(Unmoved {
