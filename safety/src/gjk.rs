@@ -415,7 +415,7 @@ fn tetrahedron(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_util::random_dir;
+    use crate::test_util::{random_dir, random_point};
     use parry3d_f64::math::Rot3;
     use parry3d_f64::shape::{Ball, Cuboid};
     use rand::{Rng, SeedableRng};
@@ -513,15 +513,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(24);
         let mut tested = 0;
         while tested < 5_000 {
-            let p: Vec<Vector> = (0..4)
-                .map(|_| {
-                    Vector::new(
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0),
-                    )
-                })
-                .collect();
+            let p: Vec<Vector> = (0..4).map(|_| random_point(&mut rng)).collect();
             // The precondition: the triangle's closest point is interior and p3 improves on it.
             let l = triangle(p[0], p[1], p[2]);
             let v = p[0] * l[0] + p[1] * l[1] + p[2] * l[2];
@@ -548,15 +540,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(23);
         let mut inside = 0;
         for _ in 0..20_000 {
-            let p: Vec<Vector> = (0..4)
-                .map(|_| {
-                    Vector::new(
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0),
-                    )
-                })
-                .collect();
+            let p: Vec<Vector> = (0..4).map(|_| random_point(&mut rng)).collect();
             assert_closest(&p[..2], &segment(p[0], p[1]));
             assert_closest(&p[..3], &triangle(p[0], p[1], p[2]));
             match tetrahedron(p[0], p[1], p[2], p[3], false) {

@@ -8,13 +8,18 @@ use rand_chacha::ChaCha8Rng;
 /// centre).
 pub fn random_dir(rng: &mut ChaCha8Rng) -> Vector {
     loop {
-        let v = Vector::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
+        let v = random_point(rng);
         if v.length() > 0.1 && v.length() < 1.0 {
             return v.normalize();
         }
     }
+}
+
+/// A point uniform in the cube [-1, 1]^3.
+pub fn random_point(rng: &mut ChaCha8Rng) -> Vector {
+    Vector::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    )
 }
