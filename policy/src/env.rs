@@ -6,7 +6,12 @@
 //!   from the configured set), one of its goals (uniformly) and starts from the scene's start.
 //!   Each goal's IK configurations that keep the scene clearance are computed once per scene
 //!   (closed-form UR IK nearest the start, else damped least squares); the observation's joint
-//!   offset is to the nearest of them.
+//!   offset is to the nearest of them. With [`GoalChoice::DirectFirst`] (the default) a goal
+//!   whose straight joint segment from the start to some of its configurations is certified
+//!   (`segment_is_safe` at the scene clearance) keeps only those configurations: the offset then
+//!   points at a configuration the straight line reaches, which is what the planner tries first
+//!   (a departure from the paper, which does not say which IK solution the goal is; see
+//!   docs/paper-notes.md). A goal without one keeps all of them.
 //! - `step(a)`: `a` is clamped to [-1, 1] (NaN counts as 0), `q += a_i * max_joint_step_i`,
 //!   clamped to the joint limits. Then, in this order: **Collided** when the clearance is below
 //!   [`EnvConfig::collision_margin`] (default 0: "clearance below zero"; arm-obstacle distances
@@ -133,6 +138,21 @@ pub struct EnvConfig {
     pub collision_margin: f64,
     pub reward: RewardSettings,
     pub observation: ObservationSettings,
+    /// Which IK configurations of a goal the observation's offset may point at (default
+    /// [`GoalChoice::DirectFirst`]).
+    pub goal_choice: GoalChoice,
+}
+
+/// Which of a goal's collision-free IK configurations the observation's joint offset may point
+/// at (always the nearest of those kept, re-chosen every step).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalChoice {
+    /// Every collision-free configuration.
+    Nearest,
+    /// Those whose straight joint segment from the scene's start is certified at the scene
+    /// clearance, when there is one; else every collision-free configuration.
+    DirectFirst,
 }
 
 impl Default for EnvConfig {
@@ -147,6 +167,7 @@ impl Default for EnvConfig {
             collision_margin: 0.0,
             reward: RewardSettings::default(),
             observation: ObservationSettings::default(),
+            goal_choice: GoalChoice::DirectFirst,
         }
     }
 }
@@ -262,8 +283,9 @@ pub struct LoadedScene {
 }
 
 impl LoadedScene {
-    /// Builds the world and the goals' IK configurations (those that keep the scene clearance).
-    pub fn new(scene: Scene, index: usize) -> Result<Self, EnvError> {
+    /// Builds the world and the goals' IK configurations (those that keep the scene clearance;
+    /// with [`GoalChoice::DirectFirst`] only the directly reachable ones when there are any).
+    pub fn new(scene: Scene, index: usize, target: GoalChoice) -> Result<Self, EnvError> {
         let world = CollisionWorld::from_scene(&scene)
             .map_err(|source| EnvError::World { index, source })?;
         let chain = world.chain().clone();
@@ -303,6 +325,21 @@ impl LoadedScene {
                     )
                 }
             };
+            let mut configurations = configurations;
+            if target == GoalChoice::DirectFirst {
+                let direct: Vec<Vec<f64>> = configurations
+                    .iter()
+                    .filter(|q| {
+                        world
+                            .segment_is_safe(&scene.start, q, scene.clearance)
+                            .is_safe()
+                    })
+                    .cloned()
+                    .collect();
+                if !direct.is_empty() {
+                    configurations = direct;
+                }
+            }
             if !configurations.is_empty() {
                 goals.push((
                     g,
@@ -405,7 +442,7 @@ impl Env {
                 ..
             } => generated_scene(family, *seed, index, *max_clutter)?,
         };
-        let loaded = Arc::new(LoadedScene::new(scene, index)?);
+        let loaded = Arc::new(LoadedScene::new(scene, index, self.config.goal_choice)?);
         if self.observation_dim != 0 {
             let got = observation_dim(
                 loaded.world.dof(),

@@ -1,7 +1,7 @@
 //! The arm environment: determinism under a seed, the observation layout, the three ways an
 //! episode ends, the reward it pays, clamping, the complexity levels and the config's checks.
 
-use prophet_policy::env::{Complexity, Env, EnvConfig, SceneSource};
+use prophet_policy::env::{Complexity, Env, EnvConfig, GoalChoice, SceneSource};
 use prophet_policy::observation::observation_dim;
 use prophet_policy::reward::{CorSettings, RewardInputs, RewardSettings};
 use prophet_policy::{Environment, Outcome};
@@ -420,5 +420,59 @@ fn warm_started_steps_observe_what_the_cold_queries_observe() {
     assert!(
         collided > 0 && near > steps * 5,
         "{collided} collisions, {near} near features"
+    );
+}
+
+/// `DirectFirst` keeps, of each goal's collision-free IK configurations, those whose straight
+/// joint segment from the start is certified, when there are any: a subset of `Nearest`'s, and
+/// every kept segment is clear of the scene clearance at 2,000 samples (an independent check of
+/// what the certified check promised). Over 30 scenes both kinds of goal occur.
+#[test]
+fn direct_first_aims_at_configurations_the_straight_line_reaches() {
+    let count = 30;
+    let mut nearest = Env::new(
+        EnvConfig {
+            goal_choice: GoalChoice::Nearest,
+            ..config("table_medium", count, None)
+        },
+        0,
+    )
+    .unwrap();
+    let mut direct = Env::new(config("table_medium", count, None), 0).unwrap();
+    assert_eq!(direct.config().goal_choice, GoalChoice::DirectFirst);
+    let (mut narrowed, mut kept_all) = (0, 0);
+    for index in 0..count {
+        nearest.reset_to(index, 0).unwrap();
+        direct.reset_to(index, 0).unwrap();
+        let (all, chosen) = (nearest.scene(), direct.scene());
+        assert_eq!(all.goals.len(), chosen.goals.len());
+        let (start, margin) = (&all.scene.start, all.scene.clearance);
+        for ((ga, a), (gc, c)) in all.goals.iter().zip(&chosen.goals) {
+            assert_eq!(ga, gc);
+            assert!(c
+                .configurations
+                .iter()
+                .all(|q| a.configurations.contains(q)));
+            if c.configurations.len() == a.configurations.len() {
+                kept_all += 1;
+                continue;
+            }
+            narrowed += 1;
+            for q in &c.configurations {
+                for k in 0..=2000 {
+                    let t = k as f64 / 2000.0;
+                    let p: Vec<f64> = start.iter().zip(q).map(|(s, g)| s + t * (g - s)).collect();
+                    let d = chosen.world.clearance(&p).distance;
+                    assert!(
+                        d >= margin - 1e-9,
+                        "scene {index}: {d} < {margin} at t = {t}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        narrowed > 0 && kept_all > 0,
+        "narrowed {narrowed}, kept all {kept_all}"
     );
 }
