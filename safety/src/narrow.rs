@@ -7,9 +7,9 @@
 //! cylinder, convex polyhedron) itself with radius 0. The signed distance of two grown shapes is
 //! the signed distance of their cores minus the two radii, exactly (Minkowski sums), and GJK on
 //! the cores avoids most of its trouble with round shapes. Convex polyhedra (robot link hulls and
-//! convex obstacle meshes) answer support queries by hill climbing over their vertex adjacency
-//! ([`Hull`]) instead of scanning every vertex, starting from the vertex a cube map of
-//! directions stores for the query's direction.
+//! convex obstacle meshes) answer support queries from a cube map of directions ([`Hull`]):
+//! each cell lists the few vertices that can be the farthest along one of its directions, and
+//! the query compares only those (about two, instead of climbing over the vertex adjacency).
 //!
 //! # Fast path
 //! [`contact`] first runs prophet's own GJK on the cores (`gjk.rs`): it keeps the support gap of
@@ -41,7 +41,6 @@
 //! when EPA fails, the result is the best support gap over 26 fixed directions, a sound lower
 //! bound.
 
-use std::cell::Cell;
 use std::sync::Arc;
 
 use parry3d_f64::bounding_volume::Aabb;
@@ -62,25 +61,26 @@ const GJK_RELATIVE: f64 = 4.8e-8;
 /// At most this many GJK restarts per pair.
 pub const MAX_RESTARTS: usize = 12;
 
-/// A convex polyhedron with its vertex adjacency, for hill-climbing support queries.
+/// A convex polyhedron with, for each cell of a cube map over directions, the vertices that can
+/// be its farthest along a direction of that cell, for support queries that compare a few
+/// vertices instead of scanning every vertex.
 #[derive(Debug, Clone)]
 pub struct Hull {
     points: Vec<Vector>,
-    /// Neighbours of vertex `v`: `adj[adj_start[v]..adj_start[v + 1]]` (every other vertex of
-    /// every face through `v`: a superset of the polytope's edges).
-    adj_start: Vec<u32>,
-    adj: Vec<u32>,
-    /// Vertices that no hull triangle uses (usually none): compared on every query.
-    extra: Vec<u32>,
-    /// Starting vertices of the climb: for each cell of a cube map over directions
-    /// (`START_CELLS` x `START_CELLS` cells on each of the faces +x, -x, +y, -y, +z, -z), the
-    /// farthest vertex along the cell's centre direction, so that a climb along any direction
-    /// starts at most a cell's width away from its answer.
-    start_map: Vec<u32>,
+    /// The candidates of cube-map cell `c` (`START_CELLS` x `START_CELLS` cells on each of the
+    /// faces +x, -x, +y, -y, +z, -z, see [`start_cell`]): `cell_verts[cell_start[c]..cell_start[c
+    /// + 1]]`, every vertex whose normal cone meets the cell (a superset, see [`Hull::new`]).
+    cell_start: Vec<u32>,
+    cell_verts: Vec<u32>,
 }
 
-/// Cells per side of each face of a hull's cube map of starting vertices.
+/// Cells per side of each face of a hull's cube map.
 const START_CELLS: usize = 16;
+
+/// How far a cell is grown (in the face's coordinates) and how much a neighbour may beat a
+/// vertex (relative to their distance) before the vertex is left out of a cell: both cover
+/// rounding, so that a vertex is left out only where a neighbour is strictly farther.
+const CELL_SLACK: f64 = 1e-9;
 
 /// The cube-map cell of a direction: (face, row, column), `None` for a zero or NaN direction.
 #[inline]
@@ -101,61 +101,134 @@ fn start_cell(dir: Vector) -> Option<usize> {
     Some((face * START_CELLS + cell(u)) * START_CELLS + cell(v))
 }
 
+/// A direction on cube face `face` (as in [`start_cell`]) at face coordinates `(u, v)`, as
+/// `(major axis, sign, u axis, v axis)` indices.
+fn face_axes(face: usize) -> (usize, f64, usize, usize) {
+    let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+    match face / 2 {
+        0 => (0, sign, 1, 2),
+        1 => (1, sign, 0, 2),
+        _ => (2, sign, 0, 1),
+    }
+}
+
+/// The part of the convex polygon `poly` (face coordinates) where `a u + b v + c >= 0`
+/// (Sutherland-Hodgman).
+fn clip(poly: &[(f64, f64)], a: f64, b: f64, c: f64) -> Vec<(f64, f64)> {
+    let f = |p: (f64, f64)| a * p.0 + b * p.1 + c;
+    let mut out = Vec::with_capacity(poly.len() + 1);
+    for (k, &p) in poly.iter().enumerate() {
+        let q = poly[(k + 1) % poly.len()];
+        let (fp, fq) = (f(p), f(q));
+        if fp >= 0.0 {
+            out.push(p);
+        }
+        if (fp >= 0.0) != (fq >= 0.0) {
+            let t = fp / (fp - fq);
+            out.push((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)));
+        }
+    }
+    out
+}
+
+/// `poly` cut to the square `[u0, u1] x [v0, v1]`.
+fn clip_box(poly: &[(f64, f64)], u0: f64, u1: f64, v0: f64, v1: f64) -> Vec<(f64, f64)> {
+    let p = clip(poly, 1.0, 0.0, -u0);
+    let p = clip(&p, -1.0, 0.0, u1);
+    let p = clip(&p, 0.0, 1.0, -v0);
+    clip(&p, 0.0, -1.0, v1)
+}
+
 impl Hull {
-    /// The hull of a parry convex polyhedron. The adjacency comes from the triangulated hull of
-    /// the polyhedron's points (parry's polyhedron drops degenerate faces, which can leave
-    /// extreme vertices without neighbours: measured on the UR5 upper arm); a vertex that no
-    /// triangle uses is checked on every query.
+    /// The hull of a parry convex polyhedron with the candidates of every cube-map cell.
+    ///
+    /// The adjacency comes from the triangulated hull of the polyhedron's points (parry's
+    /// polyhedron drops degenerate faces, which can leave extreme vertices without neighbours:
+    /// measured on the UR5 upper arm). The farthest vertex `p` along `d` has `(p - w) . d >= 0`
+    /// for every other vertex `w`, in particular for its neighbours: so `p` is a candidate of
+    /// every cell whose directions meet the cone `{d : (p - w) . d >= 0, w a neighbour of p}`.
+    /// On a cube face the directions are `d = (+-1, u, v)` (in the face's axes), linear in
+    /// `(u, v)`: the cone is a convex polygon there, the face square cut by one half-plane per
+    /// neighbour, and `p` goes into every cell that polygon meets. Each test leaves a vertex out
+    /// only with [`CELL_SLACK`] to spare (cells grown, half-planes loosened), so the cell of a
+    /// direction always holds its farthest vertex: the answer is exact, whether or not the
+    /// triangulation is exactly convex (a vertex of a locally non-convex spot is one candidate
+    /// more). A vertex that no triangle uses is a candidate everywhere.
     pub fn new(poly: &ConvexPolyhedron) -> Self {
         let (points, triangles) = match try_convex_hull(poly.points()) {
             Ok(h) => h,
-            // No triangulation: every vertex is checked on every query (a full scan).
+            // No triangulation: every vertex is a candidate everywhere (a full scan).
             Err(_) => (poly.points().to_vec(), Vec::new()),
         };
         let n = points.len();
-        let mut sets: Vec<Vec<u32>> = vec![Vec::new(); n];
+        let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
         for t in &triangles {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
-                if a != b && !sets[a as usize].contains(&b) {
-                    sets[a as usize].push(b);
-                    sets[b as usize].push(a);
+                if a != b && !adj[a as usize].contains(&b) {
+                    adj[a as usize].push(b);
+                    adj[b as usize].push(a);
                 }
             }
         }
-        let extra: Vec<u32> = (0..n as u32)
-            .filter(|&v| sets[v as usize].is_empty())
-            .collect();
-        let mut adj_start = Vec::with_capacity(n + 1);
-        let mut adj = Vec::new();
-        for s in &sets {
-            adj_start.push(adj.len() as u32);
-            adj.extend_from_slice(s);
-        }
-        adj_start.push(adj.len() as u32);
-        let mut start_map = Vec::with_capacity(6 * START_CELLS * START_CELLS);
-        let centre = |i: usize| -1.0 + (2 * i + 1) as f64 / START_CELLS as f64;
-        for face in 0..6 {
-            let major = if face % 2 == 0 { 1.0 } else { -1.0 };
-            for i in 0..START_CELLS {
-                for j in 0..START_CELLS {
-                    let (u, v) = (centre(i), centre(j));
-                    let d = match face / 2 {
-                        0 => Vector::new(major, u, v),
-                        1 => Vector::new(u, major, v),
-                        _ => Vector::new(u, v, major),
-                    };
-                    debug_assert_eq!(start_cell(d), Some(start_map.len()));
-                    start_map.push(scan(&points, d) as u32);
+        let cells = 6 * START_CELLS * START_CELLS;
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); cells];
+        let width = 2.0 / START_CELLS as f64;
+        let edge = |i: usize| -1.0 + i as f64 * width;
+        let index = |x: f64| (((x + 1.0) / width).floor().max(0.0) as usize).min(START_CELLS - 1);
+        for (v, p) in points.iter().enumerate() {
+            if adj[v].is_empty() {
+                for l in &mut lists {
+                    l.push(v as u32);
+                }
+                continue;
+            }
+            for face in 0..6 {
+                let (major, sign, ua, va) = face_axes(face);
+                let e = 1.0 + CELL_SLACK;
+                let mut cone = vec![(-e, -e), (e, -e), (e, e), (-e, e)];
+                for &w in &adj[v] {
+                    let g = *p - points[w as usize];
+                    let slack = CELL_SLACK * g.length();
+                    cone = clip(&cone, g[ua], g[va], sign * g[major] + slack);
+                    if cone.is_empty() {
+                        break;
+                    }
+                }
+                if cone.is_empty() {
+                    continue;
+                }
+                let (mut u0, mut u1, mut v0, mut v1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+                for &(u, w) in &cone {
+                    (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(w), v1.max(w));
+                }
+                for i in index(u0 - CELL_SLACK)..=index(u1 + CELL_SLACK) {
+                    for j in index(v0 - CELL_SLACK)..=index(v1 + CELL_SLACK) {
+                        let part = clip_box(
+                            &cone,
+                            edge(i) - CELL_SLACK,
+                            edge(i + 1) + CELL_SLACK,
+                            edge(j) - CELL_SLACK,
+                            edge(j + 1) + CELL_SLACK,
+                        );
+                        if !part.is_empty() {
+                            lists[(face * START_CELLS + i) * START_CELLS + j].push(v as u32);
+                        }
+                    }
                 }
             }
         }
+        let mut cell_start = Vec::with_capacity(cells + 1);
+        let mut cell_verts = Vec::new();
+        for l in &lists {
+            cell_start.push(cell_verts.len() as u32);
+            cell_verts.extend_from_slice(l);
+        }
+        cell_start.push(cell_verts.len() as u32);
         Hull {
             points,
-            adj_start,
-            adj,
-            extra,
-            start_map,
+            cell_start,
+            cell_verts,
         }
     }
 
@@ -165,50 +238,32 @@ impl Hull {
         &self.points
     }
 
-    /// A starting vertex for a climb along `dir`: the farthest vertex along the centre of its
-    /// cube-map cell.
-    #[inline]
-    fn start(&self, dir: Vector) -> u32 {
-        start_cell(dir).map_or(0, |c| self.start_map[c])
-    }
-
-    /// The vertex farthest along `dir`, climbing from vertex `v`: a vertex none of whose
-    /// neighbours is farther is the farthest of a convex polytope (the polytope lies in the cone
-    /// of its edges at that vertex).
-    #[inline]
-    pub fn climb(&self, dir: Vector, mut v: u32) -> u32 {
-        let mut best = self.points[v as usize].dot(dir);
-        loop {
-            let (s, e) = (
-                self.adj_start[v as usize] as usize,
-                self.adj_start[v as usize + 1] as usize,
-            );
-            let from = v;
-            for &w in &self.adj[s..e] {
-                let d = self.points[w as usize].dot(dir);
-                if d > best {
-                    best = d;
-                    v = w;
-                }
-            }
-            if v == from {
-                break;
-            }
-        }
-        for &w in &self.extra {
-            let d = self.points[w as usize].dot(dir);
-            if d > best {
-                best = d;
-                v = w;
-            }
-        }
-        v
-    }
-
-    /// The farthest vertex along `dir` (climbing from its cube-map cell's vertex).
+    /// Candidates per cell, on average.
     #[cfg(test)]
+    pub fn mean_candidates(&self) -> f64 {
+        self.cell_verts.len() as f64 / (self.cell_start.len() - 1) as f64
+    }
+
+    /// The vertex farthest along `dir`: the best of its cell's candidates (a full scan for a
+    /// zero or NaN direction).
+    #[inline]
     pub fn support(&self, dir: Vector) -> Vector {
-        self.points[self.climb(dir, self.start(dir)) as usize]
+        let Some(c) = start_cell(dir) else {
+            return self.points[scan(&self.points, dir)];
+        };
+        let (s, e) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+        let cands = &self.cell_verts[s..e];
+        let mut best = self.points[cands[0] as usize];
+        let mut best_d = best.dot(dir);
+        for &w in &cands[1..] {
+            let p = self.points[w as usize];
+            let d = p.dot(dir);
+            if d > best_d {
+                best_d = d;
+                best = p;
+            }
+        }
+        best
     }
 }
 
@@ -276,18 +331,17 @@ impl Convex {
         match &self.core {
             Core::Point => Support::Point,
             Core::Segment(s) => Support::Segment(s),
-            Core::Hull(h) => Support::Hull(h, Cell::new(u32::MAX)),
+            Core::Hull(h) => Support::Hull(h),
             Core::Other(s) => Support::Other(s.as_support_map().expect("checked in Convex::of")),
         }
     }
 }
 
-/// A support map over a core for one query (the hull remembers its last vertex: consecutive
-/// GJK directions are often close, so the climb from it is short).
+/// A support map over a core for one query.
 enum Support<'a> {
     Point,
     Segment(&'a Segment),
-    Hull(&'a Hull, Cell<u32>),
+    Hull(&'a Hull),
     Triangle(Triangle),
     Other(&'a dyn SupportMap),
 }
@@ -298,19 +352,7 @@ impl SupportMap for Support<'_> {
         match self {
             Support::Point => Vector::ZERO,
             Support::Segment(s) => s.local_support_point(dir),
-            Support::Hull(h, last) => {
-                // From the farther of the last answer and the cube map's vertex (consecutive
-                // GJK directions can differ by a lot).
-                let mapped = h.start(dir);
-                let from = match last.get() {
-                    u32::MAX => mapped,
-                    v if h.points[v as usize].dot(dir) > h.points[mapped as usize].dot(dir) => v,
-                    _ => mapped,
-                };
-                let v = h.climb(dir, from);
-                last.set(v);
-                h.points[v as usize]
-            }
+            Support::Hull(h) => h.support(dir),
             Support::Triangle(t) => t.local_support_point(dir),
             Support::Other(s) => s.local_support_point(dir),
         }
@@ -627,8 +669,47 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// Random unit directions, and directions on and next to the cube map's cell edges and
+    /// corners (where a cell's candidates are decided), axis directions and face diagonals.
+    fn test_directions(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vector> {
+        let mut dirs: Vec<Vector> = (0..n).map(|_| random_dir(rng)).collect();
+        let width = 2.0 / START_CELLS as f64;
+        for _ in 0..n {
+            let face = rng.random_range(0..6);
+            let (major, sign, ua, va) = face_axes(face);
+            let mut d = Vector::ZERO;
+            d[major] = sign;
+            let snap = |x: f64, rng: &mut ChaCha8Rng| {
+                let k = ((x + 1.0) / width).round();
+                -1.0 + k * width + rng.random_range(-1e-12..1e-12) * f64::from(rng.random_bool(0.5))
+            };
+            let (u, v) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            d[ua] = if rng.random_bool(0.7) {
+                snap(u, rng)
+            } else {
+                u
+            };
+            d[va] = if rng.random_bool(0.7) {
+                snap(v, rng)
+            } else {
+                v
+            };
+            dirs.push(d.normalize());
+        }
+        for x in -1i32..=1 {
+            for y in -1i32..=1 {
+                for z in -1i32..=1 {
+                    if (x, y, z) != (0, 0, 0) {
+                        dirs.push(Vector::new(x as f64, y as f64, z as f64).normalize());
+                    }
+                }
+            }
+        }
+        dirs
+    }
+
     #[test]
-    fn hill_climbing_finds_the_same_support_value_as_a_full_scan() {
+    fn cube_map_candidates_give_the_same_support_value_as_a_full_scan() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for shape in 0..20 {
             // Points on and inside a squashed sphere, plus some coplanar points on a box face.
@@ -650,20 +731,16 @@ mod tests {
             }
             let poly = ConvexPolyhedron::from_convex_hull(&pts).unwrap();
             let hull = Hull::new(&poly);
-            for _ in 0..2000 {
-                let d = random_dir(&mut rng);
+            for d in test_directions(&mut rng, 2000) {
                 let full = pts[scan(&pts, d)].dot(d);
-                let climbed = hull.support(d).dot(d);
-                assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
-                let from = rng.random_range(0..hull.points().len()) as u32;
-                let climbed = hull.points()[hull.climb(d, from) as usize].dot(d);
-                assert!((full - climbed).abs() <= 1e-12, "{full} vs {climbed}");
+                let mapped = hull.support(d).dot(d);
+                assert!((full - mapped).abs() <= 1e-12, "{full} vs {mapped}");
             }
         }
     }
 
     #[test]
-    fn hill_climbing_matches_a_full_scan_on_every_robot_link_hull() {
+    fn cube_map_candidates_match_a_full_scan_on_every_robot_link_hull() {
         use crate::shape::{load_mesh, to_parry, MeshPolicy, ShapeSpec};
         let robots = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/robots");
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -684,14 +761,18 @@ mod tests {
                 let shape = to_parry(&spec, MeshPolicy::ConvexHull).unwrap().shape;
                 let poly = shape.as_convex_polyhedron().unwrap();
                 let hull = Hull::new(poly);
-                for _ in 0..5000 {
-                    let d = random_dir(&mut rng);
+                assert!(
+                    hull.mean_candidates() < 6.0,
+                    "{}: {} candidates per cell",
+                    path.display(),
+                    hull.mean_candidates()
+                );
+                for d in test_directions(&mut rng, 5000) {
                     let full = poly.points()[scan(poly.points(), d)].dot(d);
-                    let from = rng.random_range(0..hull.points().len()) as u32;
-                    let climbed = hull.points()[hull.climb(d, from) as usize].dot(d);
+                    let mapped = hull.support(d).dot(d);
                     assert!(
-                        full - climbed <= 1e-15,
-                        "{}: {full} vs {climbed}",
+                        full - mapped <= 1e-15,
+                        "{}: {full} vs {mapped}",
                         path.display()
                     );
                 }
