@@ -13,6 +13,7 @@ pub mod scenes;
 pub mod server;
 pub mod service;
 pub mod stats;
+mod turn;
 
 pub use client::{Client, ClientError, ClientSettings, Trajectory};
 pub use messages::{Goal, GoalFailureKind, ObstacleUpdate, Request, RequestKind, Response, Status};

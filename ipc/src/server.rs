@@ -8,6 +8,8 @@
 //! - Every request gets exactly one answer (one or more chunks of the same id), unless its
 //!   client is gone by then; malformed requests get a typed error status, a panic while planning
 //!   gets [`Status::Internal`]; the worker carries on either way.
+//! - Waiting: at most one idle worker polls the port (`turn.rs` says why and
+//!   how); the others sleep until requests wait for them.
 //! - Shutdown: on a termination signal or [`ServerHandle::stop`], workers stop after answering
 //!   every request already received by the port.
 //! - The learned policy plugs in through [`PlannerFactory`]: the factory builds each worker's
@@ -37,6 +39,7 @@ use crate::messages::{
 use crate::scenes::SceneRegistry;
 use crate::service::{open_or_create, ServiceError, DEFAULT_SERVICE};
 use crate::stats::ServerStats;
+use crate::turn::PollTurn;
 
 type Svc = ipc_threadsafe::Service;
 type PlanServer = Server<Svc, Request, (), Response, ()>;
@@ -235,6 +238,7 @@ fn serve_with(
         );
     let workers = settings.worker_count();
     let stats = Arc::new(ServerStats::new(workers, registry.len()));
+    let turn = Arc::new(PollTurn::default());
     info!(service = %settings.service, workers, scenes = ?registry.names(), "prophet serve: ready");
     let handles: Vec<JoinHandle<()>> = (0..workers)
         .map(|i| {
@@ -245,6 +249,7 @@ fn serve_with(
                 stats: stats.clone(),
                 stop: stop.clone(),
                 settings: settings.clone(),
+                turn: turn.clone(),
                 planners: Vec::new(),
                 blank: Box::default(),
                 answered: None,
@@ -336,6 +341,8 @@ struct Worker {
     stats: Arc<ServerStats>,
     stop: Arc<AtomicBool>,
     settings: ServerSettings,
+    /// Which worker polls the port.
+    turn: Arc<PollTurn>,
     /// Searched in order (a server usually has one entry per scene): no key is built, hashed
     /// or allocated per request.
     planners: Vec<Cached>,
@@ -348,19 +355,66 @@ struct Worker {
 }
 
 impl Worker {
+    /// Polls the port while this worker holds the [`PollTurn`], sleeps as a follower while
+    /// another one does (see the module doc of [`crate::turn`]).
     fn run(mut self) {
         let mut backoff = Backoff::new(self.settings.backoff);
+        let (first_nap, max_nap) = (
+            self.settings.backoff.first_sleep,
+            self.settings.backoff.max_sleep,
+        );
+        // How long a follower sleeps before it looks at the port itself: short after requests
+        // were seen waiting (several clients), doubling up to `max_sleep` while none are.
+        let mut nap = first_nap;
+        let mut leading = self.turn.try_take();
         loop {
+            if !leading {
+                // Idle: free the last answer now.
+                self.answered = None;
+                if !self.turn.is_held()
+                    && self.server.has_requests().unwrap_or(false)
+                    && self.turn.try_take()
+                {
+                    leading = true;
+                    nap = first_nap;
+                    backoff.reset();
+                    continue;
+                }
+                if self.stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                self.turn.sleep(nap);
+                nap = (nap * 2).min(max_nap);
+                continue;
+            }
             match self.server.receive() {
                 Ok(Some(active)) => {
-                    backoff.reset();
+                    // Hand the port over before the work; with more requests waiting, wake a
+                    // follower to take the next one meanwhile.
+                    self.turn.give_up();
+                    if self.server.has_requests().unwrap_or(false) {
+                        self.turn.wake_one();
+                    }
                     self.handle(active);
+                    backoff.reset();
+                    leading = self.turn.try_take();
+                    if !leading {
+                        // Another worker took the port meanwhile: several clients are active.
+                        nap = first_nap;
+                    }
+                    // A client polling on this core gets the answer now rather than when this
+                    // worker next polls. The counters are recorded by then (a stats request
+                    // right after sees this answer), and the turn is taken back first: a
+                    // follower that runs now does not find it free with the client's next
+                    // request waiting and take over the port.
+                    std::thread::yield_now();
                 }
                 Ok(None) => {
                     if self.answered.take().is_some() {
                         continue;
                     }
                     if self.stop.load(Ordering::SeqCst) {
+                        self.turn.give_up();
                         break;
                     }
                     backoff.wait();
@@ -368,6 +422,7 @@ impl Worker {
                 Err(e) => {
                     warn!(error = ?e, "prophet serve: receive failed");
                     if self.stop.load(Ordering::SeqCst) {
+                        self.turn.give_up();
                         break;
                     }
                     backoff.wait();
@@ -411,10 +466,6 @@ impl Worker {
             us = latency.as_secs_f64() * 1e6,
             "answered"
         );
-        // A client polling on this core gets the answer now rather than when this worker next
-        // polls (with two workers and a client on two cores, one core holds two of them); the
-        // counters are recorded first, so that a stats request right after sees this one.
-        std::thread::yield_now();
         self.answered = Some(answer);
     }
 
