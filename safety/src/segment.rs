@@ -36,6 +36,30 @@
 //! frame never move relative to each other: `D_ij = 0`.) This is much smaller than
 //! `D_i + D_j` of the world-frame bounds, which counts the common upstream motion twice.
 //!
+//! # Near part: the moving body's points close to the other side
+//! The bounds above hold for every point of the moving body, so a long link (the upper arm,
+//! 1.2 m across its bounding sphere) turning about a joint near its end advances in tiny steps
+//! against a body near that joint even when the points close to that body barely move. A
+//! second bound counts only the points that can matter. Let the other side (the obstacle, or
+//! the upstream body of a self pair, fixed in the frame the motion is measured in) lie in the
+//! ball of centre `o` and radius `H` (its bounding sphere), and let `d` bound the pair's
+//! distance from below at `t`. For a radius `R`, split the moving body's points at `t`:
+//! - a point farther than `R` from `o` is farther than `R - H` from the other side, and moves
+//!   at most `D(tau)` (the bound above): it stays at least `margin` away while
+//!   `R >= H + margin + D(tau)`;
+//! - a point `p` within `R` of `o` has `dist(p, axis_k) <= rho_k(o) + R` at `t` (`rho_k(o)` the
+//!   distance of `o` from joint k's axis), growing at most at the rate
+//!   `C'_k = sum_{m>k} |dq_m| (L_m + r)` (as `C_k` above, for any point of the body's sphere),
+//!   so it moves at most `D_n(tau) = tau sum_k |dq_k| (rho_k(o) + R) + tau^2 / 2 sum_k |dq_k| C'_k`
+//!   (a prismatic joint adds `|dq_k| tau`), and stays at least `margin` away while
+//!   `D_n(tau) <= d - margin`.
+//!
+//! With `R = H + margin + D(tau)` both hold when `f(tau) = D_n(tau) <= d - margin`; `f` grows
+//! with `tau` and `f(lambda tau) <= lambda f(tau)` for `lambda` in [0, 1] (no constant term), so
+//! `tau f^-1`-style shrinking of any trial step gives a valid one. The sums run over the joints
+//! between the two sides (all upstream joints against an obstacle). A pair advances by the
+//! larger of the two steps: each alone is a valid horizon.
+//!
 //! # Advancement with per-pair horizons
 //! `D(tau)`, computed at `t`, bounds the motion over `[t, t + tau]` for every `tau >= 0`. A pair
 //! (`D` the world-frame bound of the body for an obstacle, the relative bound `D_ij` for a self
@@ -233,6 +257,56 @@ impl Speed {
     }
 }
 
+/// The near-part bound of a pair (module doc, "Near part"): `D_n(tau) = tau (alpha + beta R) +
+/// gamma tau^2 / 2` for the moving body's points within `R` of the other side's centre, whose
+/// radius is `h`.
+#[derive(Debug, Clone, Copy)]
+struct Near {
+    alpha: f64,
+    beta: f64,
+    gamma: f64,
+    h: f64,
+}
+
+impl Near {
+    /// `D_n(tau)` with `R = h + margin + D(tau)`.
+    #[inline]
+    fn reach(&self, far: &Speed, margin: f64, tau: f64) -> f64 {
+        let r = self.h + margin + far.reach(tau);
+        tau * (self.alpha + self.beta * r) + 0.5 * self.gamma * tau * tau
+    }
+
+    /// A `tau` with `D_n(tau) <= gap` (`R` as in [`Near::reach`]): the root of the linear part
+    /// (too long), shrunk by `gap / D_n` (then valid, `D_n` having no constant term), and
+    /// bisected between the two a few times.
+    #[inline]
+    fn step(&self, far: &Speed, margin: f64, gap: f64) -> f64 {
+        let slope = self.alpha + self.beta * (self.h + margin);
+        if !(slope > 0.0) {
+            return 0.0;
+        }
+        let mut hi = gap / slope;
+        let f = self.reach(far, margin, hi);
+        if !(f > gap) {
+            return if f.is_finite() { hi } else { 0.0 };
+        }
+        let mut lo = hi * (gap / f);
+        for _ in 0..4 {
+            let mid = 0.5 * (lo + hi);
+            if self.reach(far, margin, mid) <= gap {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        if self.reach(far, margin, lo) <= gap {
+            lo
+        } else {
+            0.0
+        }
+    }
+}
+
 impl CollisionWorld {
     /// CERTIFIED: whether no configuration on the straight joint segment `qa -> qb` comes closer
     /// than `margin` (m) to an obstacle or to a checked link (default [`SegmentSettings`]).
@@ -352,6 +426,68 @@ impl CollisionWorld {
         }
     }
 
+    /// The near-part bound of a pair at the placed configuration (module doc, "Near part"):
+    /// the other side's bounding sphere (the obstacle's, or the upstream body's for a self
+    /// pair) and the joints between the two sides; `None` for bodies on one frame.
+    fn pair_near(
+        &self,
+        s: &Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        body: usize,
+        obstacle: Option<usize>,
+        other: Option<usize>,
+    ) -> Option<Near> {
+        let (centre, h, moving, lo) = match (obstacle, other) {
+            (Some(o), _) => {
+                let (c, r) = self.obstacles[o].sphere;
+                (Point3::new(c.x, c.y, c.z), r, body, 0)
+            }
+            (None, Some(j)) => {
+                let (fi, fj) = (self.bodies[body].frame, self.bodies[j].frame);
+                let (fixed, moving) = if fi <= fj { (body, j) } else { (j, body) };
+                let b = &self.bodies[fixed];
+                (
+                    s.joints[b.frame] * b.sphere_center,
+                    b.sphere_radius,
+                    moving,
+                    b.frame,
+                )
+            }
+            (None, None) => return None,
+        };
+        let joints = self.chain.joints();
+        let body = &self.bodies[moving];
+        if lo >= body.frame {
+            return None;
+        }
+        let (mut alpha, mut beta, mut gamma, mut c) = (0.0, 0.0, 0.0, 0.0);
+        for k in (lo..body.frame).rev() {
+            let dqk = (qb[k] - qa[k]).abs();
+            match joints[k].motion {
+                Motion::Rotation => {
+                    let f = &s.joints[k + 1];
+                    let axis = f.rotation * joints[k].axis.into_inner();
+                    let rho = (centre.coords - f.translation.vector).cross(&axis).norm();
+                    alpha += dqk * rho;
+                    beta += dqk;
+                    gamma += dqk * c;
+                    c += dqk * (body.reach[k] + body.sphere_radius);
+                }
+                Motion::Translation => {
+                    alpha += dqk;
+                    c += dqk;
+                }
+            }
+        }
+        Some(Near {
+            alpha,
+            beta,
+            gamma,
+            h,
+        })
+    }
+
     fn advance(
         &self,
         s: &mut Scratch,
@@ -431,6 +567,18 @@ impl CollisionWorld {
                 }
                 let speed = self.pair_speed(s, p.body, p.other);
                 let rest = 1.0 - t;
+                // The larger of the whole-body step and the near-part step (module doc, "Near
+                // part"), the latter computed only when the former ends before the segment.
+                let (pb, po, pj) = (p.body, p.obstacle, p.other);
+                let mut near: Option<Option<Near>> = None;
+                let mut step_of = |gap: f64| -> f64 {
+                    let whole = speed.step(gap);
+                    if whole >= rest {
+                        return whole;
+                    }
+                    near.get_or_insert_with(|| self.pair_near(s, qa, qb, pb, po, pj))
+                        .map_or(whole, |n| whole.max(n.step(&speed, margin, gap)))
+                };
                 // The bounding volumes bound the distance from below (`bounds.rs`): when the
                 // bound keeps the pair clear for the rest of the segment, or for a good part of
                 // it, no exact distance is needed now.
@@ -440,7 +588,7 @@ impl CollisionWorld {
                     (None, None) => unreachable!("a pair has an obstacle or a second body"),
                 };
                 if g > 0.0 && g - margin > tol {
-                    let step = speed.step(g - margin);
+                    let step = step_of(g - margin);
                     if step >= rest {
                         p.horizon = f64::INFINITY;
                         continue;
@@ -483,7 +631,7 @@ impl CollisionWorld {
                         (None, None) => unreachable!("a pair has an obstacle or a second body"),
                     };
                     if lb - margin > tol && lb - margin >= REUSE_FRACTION * p.gap {
-                        let step = speed.step(lb - margin);
+                        let step = step_of(lb - margin);
                         p.horizon = if step >= rest {
                             f64::INFINITY
                         } else {
@@ -527,7 +675,7 @@ impl CollisionWorld {
                     continue;
                 }
                 p.gap = gap;
-                p.horizon = t + speed.step(gap);
+                p.horizon = t + step_of(gap);
                 next = next.min(p.horizon);
             }
             if let Some(w) = unsafe_hit {
@@ -781,6 +929,81 @@ mod tests {
                             );
                             checked += 1;
                         }
+                    }
+                }
+            }
+        }
+        assert!(checked > 100_000, "{checked}");
+    }
+
+    #[test]
+    fn no_hull_vertex_near_the_other_side_moves_farther_than_the_near_part_bound() {
+        // The near-part bound (module doc): a vertex `p` of the moving body at distance
+        // `|p - o|` from the other side's centre `o` moves at most
+        // `tau (alpha + beta |p - o|) + gamma tau^2 / 2`, in the frame of the other side.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
+        let world =
+            CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap();
+        let dof = world.dof();
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let (lo_q, hi_q) = world.limits();
+        let (lo_q, hi_q) = (lo_q.to_vec(), hi_q.to_vec());
+        let mut checked = 0;
+        for _ in 0..200 {
+            let qa: Vec<f64> = (0..dof)
+                .map(|k| rng.random_range(lo_q[k].max(-3.0)..hi_q[k].min(3.0)))
+                .collect();
+            let len = rng.random_range(0.05..1.0);
+            let qb: Vec<f64> = qa.iter().map(|a| a + rng.random_range(-len..len)).collect();
+            let t0 = rng.random_range(0.0..0.9);
+            let at =
+                |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
+            let pairs = world.self_pairs().to_vec();
+            // Per self pair: the near-part terms, the fixed body's centre and frame at t0.
+            let (frames0, poses0, nears) = world.with_scratch(|s| {
+                world.place_bodies(&at(t0), s);
+                let nears: Vec<_> = pairs
+                    .iter()
+                    .map(|&(i, j)| {
+                        let (i, j) = (i as usize, j as usize);
+                        world.pair_near(s, &qa, &qb, i, None, Some(j))
+                    })
+                    .collect();
+                (s.joints.clone(), s.poses.clone(), nears)
+            });
+            for _ in 0..5 {
+                let tau = rng.random_range(0.0..(1.0 - t0));
+                let (frames1, poses1) = world.with_scratch(|s| {
+                    world.place_bodies(&at(t0 + tau), s);
+                    (s.joints.clone(), s.poses.clone())
+                });
+                for (&(i, j), near) in pairs.iter().zip(&nears) {
+                    let Some(near) = near else { continue };
+                    let (i, j) = (i as usize, j as usize);
+                    let (fixed, moving) = if world.bodies[i].frame <= world.bodies[j].frame {
+                        (i, j)
+                    } else {
+                        (j, i)
+                    };
+                    let fb = &world.bodies[fixed];
+                    let o = frames0[fb.frame] * fb.sphere_center;
+                    let Some(poly) = world.bodies[moving].shape.as_convex_polyhedron() else {
+                        continue;
+                    };
+                    let (f0, f1) = (frames0[fb.frame].inverse(), frames1[fb.frame].inverse());
+                    for v in poly.points() {
+                        let w0 = to_isometry(&poses0[moving]) * to_point(*v);
+                        let r = (w0 - o).norm();
+                        let bound =
+                            tau * (near.alpha + near.beta * r) + 0.5 * near.gamma * tau * tau;
+                        let p0 = f0 * w0;
+                        let p1 = f1 * to_isometry(&poses1[moving]) * to_point(*v);
+                        let moved = (p1 - p0).norm();
+                        assert!(
+                            moved <= bound * (1.0 + 1e-9) + 1e-12,
+                            "pair {i}-{j}: moved {moved} > near bound {bound}"
+                        );
+                        checked += 1;
                     }
                 }
             }
