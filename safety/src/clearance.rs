@@ -251,12 +251,7 @@ impl CollisionWorld {
         let hit = match &obs.core {
             // Convex obstacle: the certified narrow phase (`narrow.rs`).
             Some(core) => {
-                let (a, e) = (
-                    pose.transform_point(body.capsule.a),
-                    pose.transform_point(body.capsule.b),
-                );
-                let c = obs.sphere.0;
-                let guess = guess.unwrap_or_else(|| c - closest_on_segment(c, a, e));
+                let guess = guess.unwrap_or_else(|| self.obstacle_guess(b, pose, o));
                 narrow::contact(pose, &body.convex, &obs.world, core, cutoff, guess, warm)
             }
             // Non-convex mesh: the same narrow phase per triangle (`narrow::contact_mesh`).
@@ -318,6 +313,78 @@ impl CollisionWorld {
         })
     }
 
+    /// GJK's first direction for body `b` (at `pose`) and obstacle `o`: from the body's
+    /// bounding-capsule axis towards the obstacle's bounding-sphere centre.
+    #[inline]
+    fn obstacle_guess(&self, b: usize, pose: &Pose, o: usize) -> Vector {
+        let capsule = &self.bodies[b].capsule;
+        let (a, e) = (
+            pose.transform_point(capsule.a),
+            pose.transform_point(capsule.b),
+        );
+        let c = self.obstacles[o].sphere.0;
+        c - closest_on_segment(c, a, e)
+    }
+
+    /// GJK's first direction for self pair `i`, `j`: between their bounding capsules' axes.
+    #[inline]
+    fn self_guess(&self, i: usize, j: usize, s: &Scratch) -> Vector {
+        let ((a1, b1), (a2, b2)) = (s.caps[i], s.caps[j]);
+        let (x, y) = segment_segment_points(a1, b1, a2, b2);
+        y - x
+    }
+
+    /// Whether body `b` (at `pose`) is closer than `margin` to obstacle `o`: the hit that
+    /// proves it (`narrow::contact_within`: its witness points bound the distance from above,
+    /// its distance from below), or `None` when the pair is at least `margin` apart. The same
+    /// decision as [`Self::body_obstacle`] with cutoff `margin` filtered to `dist < margin`.
+    #[inline]
+    pub(crate) fn body_obstacle_within(
+        &self,
+        b: usize,
+        pose: &Pose,
+        o: usize,
+        margin: f64,
+    ) -> Option<Hit> {
+        let obs = &self.obstacles[o];
+        match &obs.core {
+            Some(core) => {
+                let guess = self.obstacle_guess(b, pose, o);
+                narrow::contact_within(
+                    pose,
+                    &self.bodies[b].convex,
+                    &obs.world,
+                    core,
+                    margin,
+                    guess,
+                )
+            }
+            None => self
+                .body_obstacle(b, pose, o, margin)
+                .filter(|h| h.dist < margin),
+        }
+    }
+
+    /// [`Self::body_obstacle_within`] for self pair `i`, `j`.
+    #[inline]
+    pub(crate) fn body_body_within(
+        &self,
+        i: usize,
+        j: usize,
+        s: &Scratch,
+        margin: f64,
+    ) -> Option<Hit> {
+        let guess = self.self_guess(i, j, s);
+        narrow::contact_within(
+            &s.poses[i],
+            &self.bodies[i].convex,
+            &s.poses[j],
+            &self.bodies[j].convex,
+            margin,
+            guess,
+        )
+    }
+
     /// Signed distance of a self pair, if not beyond `cutoff`.
     #[inline]
     pub(crate) fn body_body(&self, i: usize, j: usize, s: &Scratch, cutoff: f64) -> Option<Hit> {
@@ -337,11 +404,7 @@ impl CollisionWorld {
         warm: Option<&mut WarmStart>,
     ) -> Option<Hit> {
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
-        let guess = guess.unwrap_or_else(|| {
-            let ((a1, b1), (a2, b2)) = (s.caps[i], s.caps[j]);
-            let (x, y) = segment_segment_points(a1, b1, a2, b2);
-            y - x
-        });
+        let guess = guess.unwrap_or_else(|| self.self_guess(i, j, s));
         narrow::contact(
             &s.poses[i],
             &a.convex,
@@ -486,7 +549,9 @@ impl CollisionWorld {
     }
 
     /// The first checked pair closer than `margin` at the placed configuration (`None`: the
-    /// configuration is valid at `margin`).
+    /// configuration is valid at `margin`). The violation's hit is the proof of
+    /// [`Self::body_obstacle_within`]: witness points bounding the distance from above, a
+    /// distance that bounds it from below (not necessarily converged).
     pub(crate) fn first_violation(&self, s: &Scratch, margin: f64) -> Option<Violation> {
         for b in 0..self.bodies.len() {
             let pose = s.poses[b];
@@ -498,9 +563,9 @@ impl CollisionWorld {
                 |o| match if prunable(self.obstacle_bound(s, b, o), margin) {
                     None
                 } else {
-                    self.body_obstacle(b, &pose, o, margin)
+                    self.body_obstacle_within(b, &pose, o, margin)
                 } {
-                    Some(h) if h.dist < margin => {
+                    Some(h) => {
                         found = Some(Violation {
                             body: b,
                             other: Body::Obstacle(o),
@@ -521,15 +586,12 @@ impl CollisionWorld {
             if prunable(self.self_bound(s, i, j), margin) {
                 return None;
             }
-            match self.body_body(i, j, s, margin) {
-                Some(h) if h.dist < margin => Some(Violation {
-                    body: i,
-                    other: self.bodies[j].owner,
-                    other_body: Some(j),
-                    hit: h,
-                }),
-                _ => None,
-            }
+            self.body_body_within(i, j, s, margin).map(|h| Violation {
+                body: i,
+                other: self.bodies[j].owner,
+                other_body: Some(j),
+                hit: h,
+            })
         })
     }
 

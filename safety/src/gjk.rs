@@ -54,6 +54,15 @@ pub(crate) enum Outcome {
     },
     /// Proven farther apart than the cutoff.
     Beyond,
+    /// Proven closer than [`distance_below`]'s `below`: `|p2 - p1| < below` (`p1` on A, `p2`
+    /// on B, frame 1), `n` the unit direction of `p2 - p1` and `lb` a lower bound of the
+    /// distance (not converged: possibly far below it).
+    Closer {
+        lb: f64,
+        p1: Vector,
+        p2: Vector,
+        n: Vector,
+    },
     /// Not decided here (intersecting, touching, degenerate or slow).
     Unresolved,
 }
@@ -94,6 +103,7 @@ impl WarmStart {
 /// cores' distance (the caller adds the radii); `dir0` (unit, frame 1) is the first direction
 /// tried, from A towards B. With `warm` holding a simplex, GJK starts from it instead of `dir0`
 /// and leaves its final simplex there (emptied when undecided).
+#[cfg(test)]
 pub(crate) fn distance<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
     rot12: &Mat3,
     t12: Vector,
@@ -101,9 +111,27 @@ pub(crate) fn distance<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
     s2: &S2,
     cutoff: f64,
     dir0: Vector,
+    warm: Option<&mut WarmStart>,
+) -> Outcome {
+    distance_below(rot12, t12, s1, s2, cutoff, f64::NEG_INFINITY, dir0, warm)
+}
+
+/// [`distance`] that also stops as soon as its upper bound `|v|` is below `below` (the
+/// cores' distance, like `cutoff`), with [`Outcome::Closer`]: enough for a caller that only
+/// needs to know whether the pair is closer than a threshold. Pairs that end otherwise get
+/// the same outcome as from [`distance`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn distance_below<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
+    rot12: &Mat3,
+    t12: Vector,
+    s1: &S1,
+    s2: &S2,
+    cutoff: f64,
+    below: f64,
+    dir0: Vector,
     mut warm: Option<&mut WarmStart>,
 ) -> Outcome {
-    let out = run(rot12, t12, s1, s2, cutoff, dir0, warm.as_deref());
+    let out = run(rot12, t12, s1, s2, cutoff, below, dir0, warm.as_deref());
     let (outcome, simplex, len) = out;
     if let Some(w) = warm.as_deref_mut() {
         match outcome {
@@ -114,13 +142,15 @@ pub(crate) fn distance<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
     outcome
 }
 
-/// [`distance`] without the write-back: the outcome and the last simplex.
+/// [`distance_below`] without the write-back: the outcome and the last simplex.
+#[allow(clippy::too_many_arguments)]
 fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
     rot12: &Mat3,
     t12: Vector,
     s1: &S1,
     s2: &S2,
     cutoff: f64,
+    below: f64,
     dir0: Vector,
     warm: Option<&WarmStart>,
 ) -> (Outcome, [Vert; 4], usize) {
@@ -185,6 +215,14 @@ fn run<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
                 simplex,
                 len,
             );
+        }
+        if ub < below {
+            let Outcome::Separated { lb, p1, p2, n } =
+                separated(&simplex[..len], &bary[..len], lb, v, ub)
+            else {
+                unreachable!("separated() gives Separated")
+            };
+            return (Outcome::Closer { lb, p1, p2, n }, simplex, len);
         }
         if !(ub > ABS_TOLERANCE) {
             // Touching or intersecting: EPA's business.
@@ -446,7 +484,7 @@ mod tests {
                 }
                 // A round core may not converge within the iterations: undecided, not wrong.
                 Outcome::Unresolved => {}
-                Outcome::Beyond => panic!("beyond at {want}"),
+                Outcome::Beyond | Outcome::Closer { .. } => panic!("{out:?} at {want}"),
             }
         }
     }

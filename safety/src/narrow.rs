@@ -52,7 +52,7 @@ use parry3d_f64::shape::{ConvexPolyhedron, Segment, SharedShape, SupportMap, Tri
 use parry3d_f64::transformation::try_convex_hull;
 
 use crate::clearance::{aabb_gap, prunable, Hit};
-use crate::gjk::{distance as own_gjk, Outcome, WarmStart};
+use crate::gjk::{distance_below as own_gjk, Outcome, WarmStart};
 
 /// GJK restarts while its upper bound exceeds the certified lower bound by more than this (m).
 pub const GAP_TOLERANCE: f64 = 1e-10;
@@ -462,12 +462,44 @@ pub(crate) fn contact(
         b.support(),
         b.radius,
         cutoff,
+        f64::NEG_INFINITY,
         guess,
         warm,
     )
 }
 
-/// [`contact`] of two support maps grown by `r1` and `r2`.
+/// Whether `a` at `pos1` and `b` at `pos2` are closer than `margin`: `Some` hit when they
+/// are, `None` when they are not (at least `margin` apart by the certified lower bound),
+/// exactly as `contact(.., margin, ..)` filtered to `dist < margin` decides it. The hit may
+/// come before GJK converges, as soon as GJK's upper bound proves the pair closer than
+/// `margin`: `pa`, `pb` are then points of the two shapes with `(pb - pa) . n = |pb - pa| <
+/// margin` or, for cores closer than the two radii, `(pb - pa) . n < 0` (an upper bound of
+/// the signed distance either way), and `dist` is only a lower bound of the distance.
+pub(crate) fn contact_within(
+    pos1: &Pose,
+    a: &Convex,
+    pos2: &Pose,
+    b: &Convex,
+    margin: f64,
+    guess: Vector,
+) -> Option<Hit> {
+    contact_of(
+        pos1,
+        a.support(),
+        a.radius,
+        pos2,
+        b.support(),
+        b.radius,
+        margin,
+        margin,
+        guess,
+        None,
+    )
+    .filter(|h| h.dist < margin)
+}
+
+/// [`contact`] of two support maps grown by `r1` and `r2`; with a finite `closer_than` it
+/// returns as soon as GJK proves the pair closer than that (see [`contact_within`]).
 #[allow(clippy::too_many_arguments)]
 fn contact_of(
     pos1: &Pose,
@@ -477,6 +509,7 @@ fn contact_of(
     s2: Support<'_>,
     r2: f64,
     cutoff: f64,
+    closer_than: f64,
     guess: Vector,
     warm: Option<&mut WarmStart>,
 ) -> Option<Hit> {
@@ -494,10 +527,11 @@ fn contact_of(
         &s1,
         &s2,
         cutoff + grow,
+        closer_than + grow,
         dir0,
         warm,
     ) {
-        Outcome::Separated { lb, p1, p2, n } => {
+        Outcome::Separated { lb, p1, p2, n } | Outcome::Closer { lb, p1, p2, n } => {
             return Some(Hit {
                 dist: lb - grow,
                 pa: pos1.transform_point(p1 + n * r1),
@@ -648,6 +682,7 @@ pub(crate) fn contact_mesh(
                 Support::Triangle(tri),
                 0.0,
                 best,
+                f64::NEG_INFINITY,
                 guess,
                 None,
             );

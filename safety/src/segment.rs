@@ -783,13 +783,15 @@ impl CollisionWorld {
                 self.place_body(bi, s);
             }
             let hit = match v.other_body {
-                Some(j) => self.body_body(v.body, j, s, margin),
+                Some(j) => self.body_body_within(v.body, j, s, margin),
                 None => match v.other {
-                    Body::Obstacle(o) => self.body_obstacle(v.body, &s.poses[v.body], o, margin),
+                    Body::Obstacle(o) => {
+                        self.body_obstacle_within(v.body, &s.poses[v.body], o, margin)
+                    }
                     _ => None,
                 },
             };
-            if let Some(hit) = hit.filter(|h| h.dist < margin) {
+            if let Some(hit) = hit {
                 return Some(Violation { hit, ..v });
             }
         }
@@ -852,7 +854,9 @@ impl CollisionWorld {
             // An upper bound of the signed distance keeps the pair closer than the margin: the
             // distance between the two witness points (points of the two bodies) when apart,
             // EPA's depth along the normal when penetrating (EPA's polytope lies inside the
-            // configuration-space obstacle, so its depth is at most the true one).
+            // configuration-space obstacle, so its depth is at most the true one), and for
+            // GJK's witnesses of cores closer than the two radii (`narrow::contact_within`)
+            // the overlap of the radii's balls around them, `(pb - pa) . n < 0`.
             let along = (v.hit.pb - v.hit.pa).dot(v.hit.n);
             let upper = if along > 0.0 {
                 (v.hit.pb - v.hit.pa).length()
