@@ -4,9 +4,10 @@
 //! 2. Goals become joint-goal candidates: pose goals through IK (the closed-form UR solver when
 //!    the chain has UR structure, else damped least squares), keeping collision-free solutions;
 //!    all candidates are ranked by joint distance from the start.
-//! 3. Path sources are tried in order until one returns a path: the learned policy (when
-//!    plugged in), the trajectory optimiser (straight line and via-point seeds, solved by the
-//!    safety crate's SQP), the sampler (RRT-Connect over certified segments, then shortcutting).
+//! 3. The straight lines to the candidates are tried (during step 2, nearest first); when none
+//!    certifies, path sources are tried in order until one returns a path: the learned policy
+//!    (when plugged in), the trajectory optimiser (via-point seeds solved by the safety crate's
+//!    SQP), the sampler (RRT-Connect over certified segments, then shortcutting).
 //! 4. The path is certified segment by segment; nothing uncertified leaves the planner.
 //! 5. It is timed within the joint limits and sampled; the sampled trajectory (its straight
 //!    segments between samples, which is what a controller executes) is certified again. When
@@ -23,10 +24,12 @@
 //! plan) at the same margin; paths the safety crate's SQP returns, or that a source hands over,
 //! are certified in step 4 or 5 like any other.
 //!
-//! Without a policy plugged in, the straight line to each candidate is tried as soon as the
-//! candidate is known to be collision-free, nearest first, before farther IK solutions are
-//! checked and before any approach chain is computed (the optimiser would return the first free
-//! line anyway), so an open scene pays for neither.
+//! The straight line to each candidate is tried as soon as the candidate is known to be
+//! collision-free, nearest first, before farther IK solutions are checked, before any approach
+//! chain is computed and before any source runs (a learned policy plugged in first included), so
+//! an open scene pays for none of them. Such a path is reported with source "optimizer": the
+//! straight lines are the optimiser's first seeds, and it would return the first free one anyway.
+//! A policy therefore runs only when no straight line to any candidate certifies.
 //!
 //! # Budget
 //! Sources get the budget minus [`PlannerSettings::final_reserve`]; the certification and timing
@@ -248,6 +251,9 @@ pub struct PlanResult {
     pub timings: StageTimings,
     /// Joint-goal candidates that were tried.
     pub candidates: usize,
+    /// The path sources tried, in order ("optimizer" first when the straight lines, tried
+    /// before any source, found the path); for a solved plan the last one produced it.
+    pub tried: Vec<String>,
 }
 
 /// Why planning could not start.
@@ -307,6 +313,12 @@ pub trait PathSource: Send + Sync + std::fmt::Debug {
         candidates: &[Candidate],
         deadline: Instant,
     ) -> Option<FoundPath>;
+    /// Whether the source reads the candidates' approach chains (default yes). The planner
+    /// computes them just before the first source that does, so a source that does not (a
+    /// learned policy) and finds a path does not pay for them.
+    fn uses_approach_chains(&self) -> bool {
+        true
+    }
 }
 
 /// What a source may use: the world, the clearance and the settings.
@@ -321,7 +333,64 @@ impl Context<'_> {
     /// Whether every segment of `path` is certified at the margin.
     pub fn path_is_certified(&self, path: &[Vec<f64>]) -> bool {
         path.windows(2)
-            .all(|s| certify_segment(self.world, &s[0], &s[1], self.margin).is_some())
+            .all(|s| self.segment_is_certified(&s[0], &s[1]))
+    }
+
+    /// Whether the straight joint segment `a -> b` is certified at the margin
+    /// (`CollisionWorld::segment_is_safe`, through the per-plan memo).
+    pub fn segment_is_certified(&self, a: &[f64], b: &[f64]) -> bool {
+        certify_segment(self.world, a, b, self.margin).is_some()
+    }
+
+    /// CERTIFIED: a shortcut of `path` through a subsequence of its waypoints (the first and
+    /// the last kept) whose every segment is certified at the margin, or `None` when the
+    /// deadline passes or a segment between consecutive waypoints of `path` is not certified
+    /// and cannot be skipped (a longer certified segment over it is kept whenever one is found).
+    ///
+    /// Divide and conquer, then one greedy pass: the segment from the first to the last
+    /// waypoint is kept when it certifies, else both halves (split at the middle waypoint) are
+    /// shortcut the same way; then each kept interior waypoint is dropped when the segment
+    /// joining its kept neighbours certifies. A path that bends once costs two segment checks
+    /// (the whole line, usually known from the memo, and the two halves); the checks of the
+    /// deeper levels are shorter, and so cheaper.
+    pub fn shortcut(&self, path: &[Vec<f64>], deadline: Instant) -> Option<Vec<Vec<f64>>> {
+        let n = path.len();
+        if n < 2 {
+            return Some(path.to_vec());
+        }
+        // Kept waypoint indices, in order; the stack holds the intervals still to join, the
+        // next one (in path order) on top.
+        let mut kept = vec![0usize];
+        let mut stack = vec![(0usize, n - 1)];
+        while let Some((i, j)) = stack.pop() {
+            if Instant::now() >= deadline {
+                return None;
+            }
+            if self.segment_is_certified(&path[i], &path[j]) {
+                kept.push(j);
+            } else if j == i + 1 {
+                return None;
+            } else {
+                let mid = i + (j - i) / 2;
+                stack.push((mid, j));
+                stack.push((i, mid));
+            }
+        }
+        // Drop interior waypoints whose kept neighbours see each other.
+        let mut out: Vec<usize> = vec![kept[0]];
+        for &next in &kept[1..] {
+            if out.len() >= 2 {
+                let before = out[out.len() - 2];
+                if Instant::now() >= deadline {
+                    return None;
+                }
+                if self.segment_is_certified(&path[before], &path[next]) {
+                    out.pop();
+                }
+            }
+            out.push(next);
+        }
+        Some(out.into_iter().map(|i| path[i].clone()).collect())
     }
 
     /// Repairs `path` with the safety crate's SQP within `deadline`; `Some` only when certified.
@@ -517,8 +586,6 @@ pub struct Planner {
     vmax: Vec<f64>,
     amax: Vec<f64>,
     sources: Vec<Box<dyn PathSource>>,
-    /// The built-in optimiser is the first source (no source was put before it).
-    optimizer_first: bool,
 }
 
 #[derive(Debug)]
@@ -579,14 +646,13 @@ impl Planner {
             vmax,
             amax,
             sources: vec![Box::new(OptimizerSource), Box::new(SamplerSource)],
-            optimizer_first: true,
         })
     }
 
-    /// Puts `source` first (the learned policy plugs in here).
+    /// Puts `source` first among the sources (the learned policy plugs in here). The straight
+    /// lines to the candidates are still tried before any source.
     pub fn with_first_source(mut self, source: Box<dyn PathSource>) -> Self {
         self.sources.insert(0, source);
-        self.optimizer_first = false;
         self
     }
 
@@ -640,6 +706,7 @@ impl Planner {
             min_clearance: None,
             timings,
             candidates: 0,
+            tried: Vec::new(),
         };
         let finish = |mut r: PlanResult, mut timings: StageTimings, status: PlanStatus| {
             timings.total = t0.elapsed();
@@ -679,9 +746,9 @@ impl Planner {
         timings.validate = t0.elapsed();
 
         // 2. Goals to candidates.
-        // (With the built-in optimiser first, the straight lines to the candidates are tried
-        // while they are found: what the optimiser tries first, before paying for approach
-        // chains or for checking farther IK solutions.)
+        // (The straight lines to the candidates are tried while they are found: what the
+        // optimiser tries first, before paying for approach chains, for checking farther IK
+        // solutions or for any source, a policy included.)
         let ctx = Context {
             world,
             margin,
@@ -693,13 +760,7 @@ impl Planner {
             failures,
             direct,
             line_time,
-        } = self.candidates(
-            world,
-            start,
-            goals,
-            margin,
-            self.optimizer_first.then_some((&ctx, source_deadline)),
-        )?;
+        } = self.candidates(world, start, goals, margin, (&ctx, source_deadline))?;
         timings.ik = t_ik.elapsed().saturating_sub(line_time);
         timings.path = line_time;
         result.candidates = candidates.len();
@@ -707,49 +768,77 @@ impl Planner {
             return finish(result, timings, PlanStatus::InvalidGoal { failures });
         }
 
-        // 3. Path sources.
+        // 3. Path sources, and 4. certification (with repair of what a source handed over
+        // uncertified; when the repair fails, the next source is tried).
         let t_path = Instant::now();
         let mut tried = Vec::new();
         let mut found = direct.map(|f| (OptimizerSource.name(), f));
         if found.is_some() {
             tried.push(OptimizerSource.name().to_string());
         }
+        // Time of the approach chains (IK) and of the certification inside the source loop.
+        let (mut chain_time, mut certify_time) = (Duration::ZERO, Duration::ZERO);
         if found.is_none() {
-            let t_chains = Instant::now();
-            self.add_approach_chains(world, goals, &mut candidates, margin, source_deadline);
-            timings.ik += t_chains.elapsed();
+            let mut chains = false;
             for source in &self.sources {
                 if Instant::now() >= source_deadline {
                     break;
                 }
-                tried.push(source.name().to_string());
-                if let Some(f) = source.find(&ctx, start, &candidates, source_deadline) {
-                    found = Some((source.name(), f));
-                    break;
+                if source.uses_approach_chains() && !chains {
+                    let t_chains = Instant::now();
+                    self.add_approach_chains(
+                        world,
+                        goals,
+                        &mut candidates,
+                        margin,
+                        source_deadline,
+                    );
+                    chain_time = t_chains.elapsed();
+                    chains = true;
                 }
+                tried.push(source.name().to_string());
+                let Some(mut f) = source.find(&ctx, start, &candidates, source_deadline) else {
+                    continue;
+                };
+                // A path must run from the start to the candidate it names, within the joint
+                // limits; anything else is not a path to repair.
+                let well_formed = f.candidate < candidates.len()
+                    && f.path.len() >= 2
+                    && f.path[0] == start
+                    && f.path.last() == Some(&candidates[f.candidate].q)
+                    && f.path.iter().all(|q| chain.validate_joints(q).is_ok());
+                if !well_formed {
+                    tracing::warn!(source = source.name(), "a source's path does not run from the start to its candidate within the limits");
+                    continue;
+                }
+                let t_cert = Instant::now();
+                let certified = f.certified || ctx.path_is_certified(&f.path);
+                let repaired = if certified {
+                    None
+                } else {
+                    ctx.repair(&f.path, source_deadline)
+                };
+                if let Some(p) = repaired {
+                    // The repaired path is certified segment by segment; its shortcut keeps
+                    // that (and, for a policy's rollout, leaves few waypoints to time).
+                    f.path = ctx.shortcut(&p, source_deadline).unwrap_or(p);
+                    f.repaired = true;
+                } else if !certified {
+                    tried.push(format!("{}+repair", source.name()));
+                    certify_time += t_cert.elapsed();
+                    continue;
+                }
+                certify_time += t_cert.elapsed();
+                found = Some((source.name(), f));
+                break;
             }
         }
-        timings.path += t_path.elapsed();
-        let Some((name, mut f)) = found else {
+        timings.ik += chain_time;
+        timings.path += t_path.elapsed().saturating_sub(certify_time + chain_time);
+        timings.certify = certify_time;
+        let Some((name, f)) = found else {
             return finish(result, timings, PlanStatus::NoPath { tried });
         };
-
-        // 4. Certify (and repair what a source handed over uncertified).
-        let t_cert = Instant::now();
-        if !f.certified && !ctx.path_is_certified(&f.path) {
-            match ctx.repair(&f.path, deadline) {
-                Some(p) => {
-                    f.path = p;
-                    f.repaired = true;
-                }
-                None => {
-                    timings.certify = t_cert.elapsed();
-                    tried.push(format!("{name}+repair"));
-                    return finish(result, timings, PlanStatus::NoPath { tried });
-                }
-            }
-        }
-        timings.certify = t_cert.elapsed();
 
         // 5. Time, sample, certify the samples.
         let t_time = Instant::now();
@@ -768,6 +857,7 @@ impl Planner {
             return finish(result, timings, PlanStatus::NoPath { tried });
         };
         result.trajectory = Some(trajectory);
+        result.tried = tried;
         result.path = Some(f.path);
         result.goal_index = Some(candidates[f.candidate].goal);
         result.source = Some(if f.repaired {
@@ -845,6 +935,7 @@ impl Planner {
                 ..StageTimings::default()
             },
             candidates: 1,
+            tried: vec![OptimizerSource.name().to_string()],
         })
     }
 
@@ -852,19 +943,19 @@ impl Planner {
     /// reason each unusable goal failed.
     ///
     /// IK solutions of all goals are ranked by joint distance from the start first and checked
-    /// for collision in that order, at most `max_candidates_per_goal` valid ones per goal. With
-    /// `direct` (the built-in optimiser goes first), the straight line to each valid candidate
-    /// is tried as soon as it is found, and the first certified one ends the search: the
-    /// farther solutions are then never checked. That is the path the optimiser would return
-    /// first anyway (its first seeds are these straight lines, in this order); the time spent
-    /// on the lines is returned separately (it is path search, not IK).
+    /// for collision in that order, at most `max_candidates_per_goal` valid ones per goal. The
+    /// straight line to each valid candidate is tried (until `direct`'s deadline) as soon as it
+    /// is found, and the first certified one ends the search: the farther solutions are then
+    /// never checked. That is the path the optimiser would return first anyway (its first
+    /// seeds are these straight lines, in this order); the time spent on the lines is returned
+    /// separately (it is path search, not IK).
     fn candidates(
         &self,
         world: &CollisionWorld,
         start: &[f64],
         goals: &[Goal],
         margin: f64,
-        direct: Option<(&Context<'_>, Instant)>,
+        direct: (&Context<'_>, Instant),
     ) -> Result<Candidates, PlanError> {
         let chain = world.chain();
         // Every solution of every goal (goal, configuration), and the failures known before any
@@ -933,7 +1024,8 @@ impl Planner {
                 q,
                 approach: Vec::new(),
             });
-            if let Some((ctx, deadline)) = direct {
+            {
+                let (ctx, deadline) = direct;
                 if Instant::now() < deadline {
                     let t = Instant::now();
                     let i = out.candidates.len() - 1;

@@ -15,7 +15,19 @@
 //! - with success when the TCP is within the trained tolerances of the goal **and** the nearest
 //!   candidate is within [`PolicySourceSettings::snap_tolerance`] (max-norm, rad): the last
 //!   waypoint is then replaced by that candidate's configuration, so that the path ends exactly
-//!   on a candidate.
+//!   on a candidate;
+//! - with success, every [`PolicySourceSettings::connect_every`] steps, when the straight
+//!   segment from the current configuration to the nearest candidate is certified at the
+//!   planner's margin (goal connect): that candidate is then the last waypoint.
+//!
+//! # Shortcut
+//! The rollout's waypoints (one per step of at most `max_joint_step`, nearly collinear where the
+//! actor goes straight) are then shortcut by [`Context::shortcut`]: from each kept waypoint the
+//! farther later waypoint joined by a certified straight segment, through the plan's memo of
+//! segment checks. The result is handed over certified, ending on the same candidate, with few
+//! waypoints for the timing. When some step of the rollout is not certified at the planner's
+//! margin (the rollout only checks its configurations, at the trained `collision_margin`), the
+//! whole rollout is handed over uncertified instead, and the planner repairs it.
 
 use std::path::Path;
 use std::time::Instant;
@@ -25,6 +37,14 @@ use prophet_policy::inference::{Actor, InferenceError, Scratch};
 use prophet_policy::observation::{GoalConfigurations, Observer};
 
 use crate::pipeline::{Candidate, Context, FoundPath, PathSource};
+
+/// [`PolicySourceSettings::connect_every`]'s default: off. Measured (callgrind, the 30 of 400
+/// generated table_medium scenes, seed 777, where no straight line certifies, with the TD3
+/// candidate in docs/results/candidates/td3_prior_60k_seed1): the policy source's own
+/// instructions were 259 M without goal connect and 630 M / 433 M / 317 M with it every 5 /
+/// 10 / 20 steps, with about as many paths found (14, 13, 11, 13): the connect checks that fail
+/// cost more than the rollout steps they save.
+pub const CONNECT_EVERY_DEFAULT: usize = 0;
 
 /// How the policy is rolled out (the trained environment's action scale, tolerances and step
 /// limit, plus the snap distance).
@@ -36,6 +56,10 @@ pub struct PolicySourceSettings {
     /// Largest joint distance (max-norm, rad) from the rollout's last configuration to the
     /// candidate it snaps to (default 0.2).
     pub snap_tolerance: f64,
+    /// Every this many steps the rollout tries the certified straight segment from its current
+    /// configuration to the nearest candidate and ends there when it certifies; 0 never
+    /// (default [`CONNECT_EVERY_DEFAULT`]).
+    pub connect_every: usize,
 }
 
 impl Default for PolicySourceSettings {
@@ -43,6 +67,7 @@ impl Default for PolicySourceSettings {
         PolicySourceSettings {
             env: EnvConfig::default(),
             snap_tolerance: 0.2,
+            connect_every: CONNECT_EVERY_DEFAULT,
         }
     }
 }
@@ -103,10 +128,19 @@ impl PolicySource {
     /// safetensors file) and rolls it out with the environment its manifest names (the default
     /// environment when the manifest has none).
     pub fn load(path: &Path) -> Result<Self, PolicySourceError> {
+        Self::load_with(path, PolicySourceSettings::default())
+    }
+
+    /// [`Self::load`] with the rollout settings of `settings` except its environment, which
+    /// comes from the manifest (the default environment when the manifest has none).
+    pub fn load_with(
+        path: &Path,
+        settings: PolicySourceSettings,
+    ) -> Result<Self, PolicySourceError> {
         let (actor, manifest) = Actor::load(path)?;
         let settings = PolicySourceSettings {
             env: manifest.env.unwrap_or_default(),
-            ..PolicySourceSettings::default()
+            ..settings
         };
         Self::new(actor, settings)
     }
@@ -117,6 +151,62 @@ impl PolicySource {
 
     pub fn settings(&self) -> &PolicySourceSettings {
         &self.settings
+    }
+
+    /// The policy's raw rollout, before the shortcut: the waypoints of the first goal (in
+    /// the order of [`PathSource::find`]) it reaches, start first and a candidate last, and the
+    /// index of that candidate in `candidates`.
+    pub fn rollout_path(
+        &self,
+        ctx: &Context<'_>,
+        start: &[f64],
+        candidates: &[Candidate],
+        deadline: Instant,
+    ) -> Option<(Vec<Vec<f64>>, usize)> {
+        let world = ctx.world;
+        let mut observer = Observer::new(self.settings.env.observation);
+        let expected = prophet_policy::observation::observation_dim(
+            world.dof(),
+            observer.feature_bodies(world),
+        );
+        let steps = self.settings.env.max_joint_step.len();
+        if expected != self.actor.observation_dim()
+            || world.dof() != self.actor.action_dim()
+            || (steps != 1 && steps != world.dof())
+        {
+            tracing::warn!(
+                actor_observations = self.actor.observation_dim(),
+                env_observations = expected,
+                "policy source skipped: the actor does not fit this robot"
+            );
+            return None;
+        }
+        // Goals in the order of their best-ranked candidate.
+        let mut goals: Vec<usize> = Vec::new();
+        for c in candidates {
+            if !goals.contains(&c.goal) {
+                goals.push(c.goal);
+            }
+        }
+        for g in goals {
+            let indices: Vec<usize> = (0..candidates.len())
+                .filter(|&i| candidates[i].goal == g)
+                .collect();
+            let configurations: Vec<Vec<f64>> =
+                indices.iter().map(|&i| candidates[i].q.clone()).collect();
+            let goal = GoalConfigurations {
+                pose: world.chain().tcp_pose(&configurations[0]),
+                configurations,
+            };
+            if let Some(found) = self.rollout(ctx, start, &goal, &indices, deadline, &mut observer)
+            {
+                return Some(found);
+            }
+            if Instant::now() >= deadline {
+                break;
+            }
+        }
+        None
     }
 
     /// Rolls the policy out towards one goal; the path (start first, snapped candidate last)
@@ -144,7 +234,7 @@ impl PolicySource {
         let mut scratch = Scratch::default();
         let mut path = vec![q.clone()];
         observer.observe(world, &q, goal, &previous, &mut observation);
-        for _ in 0..env.max_steps {
+        for step_index in 1..=env.max_steps {
             if Instant::now() >= deadline {
                 return None;
             }
@@ -192,6 +282,14 @@ impl PolicySource {
                 path.push(target.clone());
                 return Some((path, indices[m.nearest]));
             }
+            let connect = self.settings.connect_every;
+            if connect > 0 && step_index % connect == 0 {
+                let target = &goal.configurations[m.nearest];
+                if ctx.segment_is_certified(&q, target) {
+                    path.push(target.clone());
+                    return Some((path, indices[m.nearest]));
+                }
+            }
         }
         None
     }
@@ -202,6 +300,11 @@ impl PathSource for PolicySource {
         "policy"
     }
 
+    /// The rollout aims at the candidates themselves.
+    fn uses_approach_chains(&self) -> bool {
+        false
+    }
+
     fn find(
         &self,
         ctx: &Context<'_>,
@@ -209,55 +312,20 @@ impl PathSource for PolicySource {
         candidates: &[Candidate],
         deadline: Instant,
     ) -> Option<FoundPath> {
-        let world = ctx.world;
-        let mut observer = Observer::new(self.settings.env.observation);
-        let expected = prophet_policy::observation::observation_dim(
-            world.dof(),
-            observer.feature_bodies(world),
-        );
-        let steps = self.settings.env.max_joint_step.len();
-        if expected != self.actor.observation_dim()
-            || world.dof() != self.actor.action_dim()
-            || (steps != 1 && steps != world.dof())
-        {
-            tracing::warn!(
-                actor_observations = self.actor.observation_dim(),
-                env_observations = expected,
-                "policy source skipped: the actor does not fit this robot"
-            );
-            return None;
-        }
-        // Goals in the order of their best-ranked candidate.
-        let mut goals: Vec<usize> = Vec::new();
-        for c in candidates {
-            if !goals.contains(&c.goal) {
-                goals.push(c.goal);
-            }
-        }
-        for g in goals {
-            let indices: Vec<usize> = (0..candidates.len())
-                .filter(|&i| candidates[i].goal == g)
-                .collect();
-            let configurations: Vec<Vec<f64>> =
-                indices.iter().map(|&i| candidates[i].q.clone()).collect();
-            let goal = GoalConfigurations {
-                pose: world.chain().tcp_pose(&configurations[0]),
-                configurations,
-            };
-            if let Some((path, candidate)) =
-                self.rollout(ctx, start, &goal, &indices, deadline, &mut observer)
-            {
-                return Some(FoundPath {
-                    path,
-                    candidate,
-                    repaired: false,
-                    certified: false,
-                });
-            }
-            if Instant::now() >= deadline {
-                break;
-            }
-        }
-        None
+        let (path, candidate) = self.rollout_path(ctx, start, candidates, deadline)?;
+        Some(match ctx.shortcut(&path, deadline) {
+            Some(path) => FoundPath {
+                path,
+                candidate,
+                repaired: false,
+                certified: true,
+            },
+            None => FoundPath {
+                path,
+                candidate,
+                repaired: false,
+                certified: false,
+            },
+        })
     }
 }

@@ -324,3 +324,247 @@ fn a_joint_goal_equal_to_the_start_gets_what_the_full_pipeline_returns_at_rest_a
         "{solved} solved, {invalid} invalid starts"
     );
 }
+
+/// A first source that hands over a fixed path (uncertified), or the straight line to
+/// candidate 0 when the path is empty.
+#[derive(Debug)]
+struct FixedSource(Vec<Vec<f64>>);
+
+impl prophet_planner::pipeline::PathSource for FixedSource {
+    fn name(&self) -> &'static str {
+        "fixed"
+    }
+    fn find(
+        &self,
+        _ctx: &prophet_planner::pipeline::Context<'_>,
+        start: &[f64],
+        candidates: &[prophet_planner::pipeline::Candidate],
+        _deadline: std::time::Instant,
+    ) -> Option<prophet_planner::pipeline::FoundPath> {
+        let path = if self.0.is_empty() {
+            vec![start.to_vec(), candidates[0].q.clone()]
+        } else {
+            self.0.clone()
+        };
+        Some(prophet_planner::pipeline::FoundPath {
+            path,
+            candidate: 0,
+            repaired: false,
+            certified: false,
+        })
+    }
+}
+
+/// Generated table_medium scene 4 of seed 777: no straight line from the start to any IK
+/// solution of its goals certifies (the tests below fail loudly if that changes).
+fn no_straight_line() -> Scene {
+    use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
+    let dir = default_urdf().parent().unwrap().to_path_buf();
+    let g = generate(
+        Family::TableMedium,
+        777,
+        4,
+        &dir,
+        &GeneratorSettings::default(),
+    )
+    .unwrap();
+    Scene::from_str(&g.scene_json(), &dir.join("t.json")).unwrap()
+}
+
+#[test]
+fn a_first_source_runs_only_after_the_straight_lines_and_its_path_is_labelled_with_its_name() {
+    // In the open, the straight line wins and the first source never runs.
+    let open = scene(
+        TABLE,
+        r#"{"joints": [0.8, -1.2, 1.4, -1.7, -1.57, 0.3]}"#,
+        START,
+    );
+    let world = CollisionWorld::from_scene(&open).unwrap();
+    let never = FixedSource(vec![vec![f64::NAN; 6]]);
+    let planner = Planner::new(world.chain(), PlannerSettings::default())
+        .unwrap()
+        .with_first_source(Box::new(never));
+    let r = planner
+        .plan(&world, &open.start, &open.goals, open.clearance)
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Solved);
+    assert_eq!(r.source.as_deref(), Some("optimizer"));
+    assert_eq!(r.tried, vec!["optimizer".to_string()]);
+    assert_eq!(r.path.as_ref().unwrap().len(), 2);
+
+    // Where no straight line certifies: the planner's own detour, handed over by the first source, is taken
+    // and labelled with that source's name.
+    let s = no_straight_line();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let own = Planner::new(world.chain(), PlannerSettings::default())
+        .unwrap()
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert_eq!(own.status, PlanStatus::Solved);
+    let detour = own.path.clone().unwrap();
+    let planner = Planner::new(world.chain(), PlannerSettings::default())
+        .unwrap()
+        .with_first_source(Box::new(FixedSource(detour.clone())));
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Solved);
+    assert_eq!(r.tried, vec!["fixed".to_string()]);
+    assert_eq!(r.source.as_deref(), Some("fixed"));
+    assert_eq!(r.path.unwrap(), detour);
+}
+
+#[test]
+fn when_the_repair_of_a_first_sources_path_fails_the_optimiser_and_sampler_still_run() {
+    let s = no_straight_line();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    // No time for any SQP: the repair of the (blocked) straight line fails; the optimiser
+    // (its approach-chain seeds need no SQP) and the sampler must still get their turn.
+    let settings = PlannerSettings {
+        repair: prophet_safety::repair::RepairSettings {
+            max_time: std::time::Duration::from_nanos(1),
+            ..PlannerSettings::default().repair
+        },
+        ..Default::default()
+    };
+    let planner = Planner::new(world.chain(), settings)
+        .unwrap()
+        .with_first_source(Box::new(FixedSource(Vec::new())));
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Solved, "{:?}", r.status);
+    assert_eq!(
+        &r.tried[..2],
+        &["fixed".to_string(), "fixed+repair".to_string()]
+    );
+    let source = r.source.clone().unwrap();
+    assert!(source == "optimizer" || source == "sampler", "{:?}", r.tried);
+    assert_eq!(r.tried.last(), Some(&source));
+    let path = r.path.unwrap();
+    assert!(path
+        .windows(2)
+        .all(|w| world.segment_is_safe(&w[0], &w[1], s.clearance).is_safe()));
+}
+
+#[test]
+fn a_first_sources_path_that_leaves_the_joint_limits_or_misses_its_candidate_is_not_used() {
+    let s = no_straight_line();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let mut beyond = s.start.clone();
+    beyond[0] = 100.0;
+    for path in [
+        vec![s.start.clone(), beyond.clone()],
+        vec![beyond.clone(), s.start.clone()],
+    ] {
+        let planner = Planner::new(world.chain(), PlannerSettings::default())
+            .unwrap()
+            .with_first_source(Box::new(FixedSource(path)));
+        let r = planner
+            .plan(&world, &s.start, &s.goals, s.clearance)
+            .unwrap();
+        assert_eq!(r.status, PlanStatus::Solved, "{:?}", r.status);
+        assert_eq!(r.tried[0], "fixed");
+        assert_ne!(r.source.as_deref(), Some("fixed"));
+        for q in r.path.unwrap() {
+            world.chain().validate_joints(&q).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_shortcut_keeps_the_ends_and_a_subsequence_of_waypoints_and_certifies_every_segment() {
+    use prophet_planner::pipeline::Context;
+    let settings = PlannerSettings::default();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let post = r#"{"name": "post", "pose": {"position": [0.55, 0.45, 0.4], "orientation": [0, 0, 0, 1]}, "cylinder": {"radius": 0.08, "length": 0.8}}"#;
+    let s = scene(
+        &format!("{TABLE}, {post}"),
+        r#"{"joints": [0.8, -1.2, 1.4, -1.7, -1.57, 0.3]}"#,
+        START,
+    );
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let ctx = Context {
+        world: &world,
+        margin: s.clearance,
+        settings: &settings,
+    };
+    let safe = |a: &[f64], b: &[f64]| world.segment_is_safe(a, b, s.clearance).is_safe();
+    let (lo, hi) = world.limits();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut shortened, mut refused) = (0, 0);
+    for case in 0..40 {
+        // A polyline through a few random via points near the start, walked in steps of at
+        // most 0.05 rad (nearly collinear waypoints, as a policy's rollout).
+        let vias: Vec<Vec<f64>> = (0..1 + case % 3)
+            .map(|_| {
+                s.start
+                    .iter()
+                    .enumerate()
+                    .map(|(j, x)| (x + 1.2 * (uniform() - 0.5)).clamp(lo[j], hi[j]))
+                    .collect()
+            })
+            .collect();
+        let mut corners = vec![s.start.clone()];
+        corners.extend(vias);
+        let mut path = vec![s.start.clone()];
+        for w in corners.windows(2) {
+            let len = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let n = (len / 0.05).ceil().max(1.0) as usize;
+            for k in 1..=n {
+                let t = k as f64 / n as f64;
+                path.push(
+                    w[0].iter()
+                        .zip(&w[1])
+                        .map(|(a, b)| a + t * (b - a))
+                        .collect(),
+                );
+            }
+        }
+        if !world.is_valid(path.last().unwrap(), s.clearance) {
+            continue;
+        }
+        let all_safe = path.windows(2).all(|w| safe(&w[0], &w[1]));
+        match ctx.shortcut(&path, deadline) {
+            Some(short) => {
+                assert_eq!(short.first(), path.first(), "case {case}");
+                assert_eq!(short.last(), path.last(), "case {case}");
+                // A subsequence of the waypoints.
+                let mut from = 0;
+                for q in &short {
+                    from = (from..path.len())
+                        .find(|&i| &path[i] == q)
+                        .unwrap_or_else(|| panic!("case {case}: not a subsequence"))
+                        + 1;
+                }
+                assert!(short.windows(2).all(|w| safe(&w[0], &w[1])), "case {case}");
+                if short.len() < path.len() {
+                    shortened += 1;
+                }
+                // A single straight line through collinear steps shortens to its ends.
+                if case % 3 == 0 && all_safe {
+                    assert_eq!(short.len(), 2, "case {case}");
+                }
+            }
+            None => {
+                // Refused only when some step of the path is not certified.
+                assert!(!all_safe, "case {case}: a certified path was refused");
+                refused += 1;
+            }
+        }
+    }
+    assert!(
+        shortened >= 10,
+        "only {shortened} shortened ({refused} refused)"
+    );
+}

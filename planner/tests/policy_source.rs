@@ -2,7 +2,9 @@
 //! two-layer network wired to read the observation's joint offset to the nearest IK goal and
 //! move each joint towards it (`a_i = tanh((g_i - q_i) / step)`), a network that never moves,
 //! and one that drives the arm into the table. The first is checked against an independent
-//! rollout of the same control law computed here in f64, and through the whole planner.
+//! rollout of the same control law computed here in f64, its shortcut against the rollout, and
+//! through the whole planner: the certified straight lines still come first, the policy runs
+//! only when none certifies.
 
 use std::time::{Duration, Instant};
 
@@ -87,8 +89,61 @@ fn seeking_actor(out_scale: f32, bias: [f32; DOF]) -> Actor {
     ])
 }
 
+/// A source of `actor` without goal connect: what the rollout alone reaches (with goal
+/// connect, a policy that stays near the start would connect along the straight line, which
+/// the planner tries before any source).
 fn source(actor: Actor) -> PolicySource {
-    PolicySource::new(actor, PolicySourceSettings::default()).unwrap()
+    let settings = PolicySourceSettings {
+        connect_every: 0,
+        ..PolicySourceSettings::default()
+    };
+    PolicySource::new(actor, settings).unwrap()
+}
+
+/// The seeking actor's source with goal connect every `connect_every` steps (0: never).
+fn seeking_source(connect_every: usize) -> PolicySource {
+    let settings = PolicySourceSettings {
+        connect_every,
+        ..PolicySourceSettings::default()
+    };
+    PolicySource::new(
+        seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]),
+        settings,
+    )
+    .unwrap()
+}
+
+/// Generated table_medium scene `index` (clutter kept).
+fn medium_scene(index: u64) -> Scene {
+    let dir = default_urdf().parent().unwrap().to_path_buf();
+    let g = generate(
+        Family::TableMedium,
+        33,
+        index,
+        &dir,
+        &GeneratorSettings::default(),
+    )
+    .unwrap();
+    Scene::from_str(&g.scene_json(), &dir.join("t.json")).unwrap()
+}
+
+/// Whether every segment of `path` passes the safety crate's segment check at `margin`.
+fn every_segment_safe(world: &CollisionWorld, path: &[Vec<f64>], margin: f64) -> bool {
+    path.windows(2)
+        .all(|w| world.segment_is_safe(&w[0], &w[1], margin).is_safe())
+}
+
+/// Where each waypoint of `short` sits in `long` (in order), or `None` when `short` is not a
+/// subsequence of `long` (bit-equal waypoints).
+fn subsequence_indices(short: &[Vec<f64>], long: &[Vec<f64>]) -> Option<Vec<usize>> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    for q in short {
+        let i = (from..long.len()).find(|&i| &long[i] == q)?;
+        out.push(i);
+        from = i + 1;
+    }
+    Some(out)
 }
 
 /// The control law rolled out here in f64, independently of the observation code: the path,
@@ -136,11 +191,8 @@ fn far_deadline() -> Instant {
 }
 
 #[test]
-fn the_policy_path_follows_the_policy_and_ends_exactly_on_a_candidate() {
-    let source = source(seeking_actor(
-        std::f32::consts::PI / STEP as f32,
-        [0.0; DOF],
-    ));
+fn the_policy_rollout_follows_the_policy_and_ends_exactly_on_a_candidate() {
+    let source = seeking_source(0);
     let settings = PlannerSettings::default();
     let mut found = 0;
     for index in 0..6 {
@@ -160,11 +212,17 @@ fn the_policy_path_follows_the_policy_and_ends_exactly_on_a_candidate() {
             .collect();
         let goal_q: Vec<Vec<f64>> = goal_indices.iter().map(|&i| cands[i].q.clone()).collect();
         let reference = reference_rollout(&world, &scene.start, &goal_q);
-        let got = source.find(&ctx, &scene.start, &cands, far_deadline());
+        let got = source
+            .rollout_path(&ctx, &scene.start, &cands, far_deadline())
+            .map(|(path, candidate)| prophet_planner::pipeline::FoundPath {
+                path,
+                candidate,
+                repaired: false,
+                certified: false,
+            });
         match (&reference, &got) {
             (Some((path, nearest)), Some(f)) => {
                 found += 1;
-                assert!(!f.certified && !f.repaired);
                 assert_eq!(f.candidate, goal_indices[*nearest], "scene {index}");
                 assert_eq!(f.path.len(), path.len(), "scene {index}");
                 assert_eq!(f.path[0], scene.start);
@@ -258,7 +316,103 @@ fn an_actor_of_another_robot_is_skipped() {
 }
 
 #[test]
-fn the_planner_takes_the_policy_path_when_the_policy_source_comes_first() {
+fn the_policy_source_hands_over_a_certified_shortcut_of_its_rollout_ending_on_the_same_candidate() {
+    let source = seeking_source(0);
+    let settings = PlannerSettings::default();
+    let (mut shortened, mut handed_raw) = (0, 0);
+    for index in 0..12 {
+        let scene = if index < 6 {
+            table_scene(index)
+        } else {
+            medium_scene(index)
+        };
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        let ctx = Context {
+            world: &world,
+            margin: scene.clearance,
+            settings: &settings,
+        };
+        let raw = source.rollout_path(&ctx, &scene.start, &cands, far_deadline());
+        let found = source.find(&ctx, &scene.start, &cands, far_deadline());
+        let (Some((raw, candidate)), Some(f)) = (raw, found) else {
+            continue;
+        };
+        assert_eq!(f.candidate, candidate, "scene {index}: the same candidate");
+        assert!(!f.repaired);
+        if every_segment_safe(&world, &raw, scene.clearance) {
+            assert!(
+                f.certified,
+                "scene {index}: a safe rollout is always shortcut"
+            );
+        }
+        if f.certified {
+            // The shortcut: a subsequence of the rollout with both ends kept and every segment
+            // safe (it may skip steps of the rollout that are not).
+            let at = subsequence_indices(&f.path, &raw).expect("a subsequence of the rollout");
+            assert_eq!(at[0], 0);
+            assert_eq!(*at.last().unwrap(), raw.len() - 1);
+            assert_eq!(f.path.last().unwrap(), &cands[candidate].q);
+            assert!(every_segment_safe(&world, &f.path, scene.clearance));
+            if f.path.len() < raw.len() {
+                shortened += 1;
+            }
+        } else {
+            // A step of the rollout that the shortcut cannot skip is not certified: the
+            // rollout goes to the repair as it is.
+            assert!(!every_segment_safe(&world, &raw, scene.clearance));
+            assert_eq!(f.path, raw);
+            handed_raw += 1;
+        }
+    }
+    assert!(
+        shortened >= 3,
+        "only {shortened} rollouts shortened ({handed_raw} handed over raw)"
+    );
+}
+
+#[test]
+fn goal_connect_ends_the_rollout_on_a_certified_segment_to_a_candidate() {
+    let settings = PlannerSettings::default();
+    let mut connected = 0;
+    for index in 0..6 {
+        let scene = table_scene(index);
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        let ctx = Context {
+            world: &world,
+            margin: scene.clearance,
+            settings: &settings,
+        };
+        let plain = seeking_source(0).rollout_path(&ctx, &scene.start, &cands, far_deadline());
+        let with = seeking_source(3).rollout_path(&ctx, &scene.start, &cands, far_deadline());
+        let (Some((plain, _)), Some((with, candidate))) = (plain, with) else {
+            continue;
+        };
+        // The same steps as without goal connect, then a candidate.
+        let steps = with.len() - 1;
+        assert_eq!(&with[..steps], &plain[..steps], "scene {index}");
+        assert_eq!(with[steps], cands[candidate].q);
+        let last = &with[steps - 1];
+        assert!(world
+            .segment_is_safe(last, &with[steps], scene.clearance)
+            .is_safe());
+        if with.len() < plain.len() {
+            connected += 1;
+            // Connected at a step that is a multiple of 3.
+            assert_eq!(
+                (with.len() - 2) % 3,
+                0,
+                "scene {index}: {} waypoints",
+                with.len()
+            );
+        }
+    }
+    assert!(connected >= 3, "only {connected} rollouts connected early");
+}
+
+#[test]
+fn with_a_policy_the_certified_straight_line_to_the_nearest_candidate_still_comes_first() {
     let actor = seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]);
     // Through a checkpoint directory, as `prophet plan` will load it.
     let dir = std::env::temp_dir().join(format!("prophet-policy-source-{}", std::process::id()));
@@ -268,32 +422,60 @@ fn the_planner_takes_the_policy_path_when_the_policy_source_comes_first() {
     assert_eq!(loaded.actor(), &actor);
     std::fs::remove_dir_all(&dir).unwrap();
 
-    let mut solved = 0;
-    for index in 0..6 {
-        let scene = table_scene(index);
+    let (mut straight, mut policy_ran, mut by_policy) = (0, 0, 0);
+    for index in 0..80 {
+        let scene = if index < 6 {
+            table_scene(index)
+        } else {
+            medium_scene(index)
+        };
         let world = CollisionWorld::from_scene(&scene).unwrap();
         let cands = candidates(&scene, &world);
-        let first_goal = cands[0].goal;
-        let goal_q: Vec<Vec<f64>> = cands
-            .iter()
-            .filter(|c| c.goal == first_goal)
-            .map(|c| c.q.clone())
-            .collect();
-        if reference_rollout(&world, &scene.start, &goal_q).is_none() {
-            continue;
-        }
+        // Independent reference: the nearest candidate whose straight segment is safe.
+        let line = cands.iter().find(|c| {
+            world
+                .segment_is_safe(&scene.start, &c.q, scene.clearance)
+                .is_safe()
+        });
         let planner = Planner::new(&scene.chain, PlannerSettings::default())
             .unwrap()
             .with_first_source(Box::new(loaded.clone()));
         let result = planner
             .plan(&world, &scene.start, &scene.goals, scene.clearance)
             .unwrap();
-        assert_eq!(result.status, PlanStatus::Solved, "scene {index}");
-        let source = result.source.unwrap();
-        assert!(source.starts_with("policy"), "scene {index}: {source}");
-        solved += 1;
+        match line {
+            Some(c) => {
+                assert_eq!(result.status, PlanStatus::Solved, "scene {index}");
+                assert_eq!(result.source.as_deref(), Some("optimizer"), "scene {index}");
+                assert_eq!(result.tried, vec!["optimizer".to_string()], "scene {index}");
+                assert_eq!(
+                    result.path.as_ref().unwrap(),
+                    &vec![scene.start.clone(), c.q.clone()],
+                    "scene {index}"
+                );
+                assert_eq!(result.goal_index, Some(c.goal));
+                straight += 1;
+            }
+            None => {
+                // No straight line: the policy is the first source tried.
+                assert_eq!(result.tried.first().map(String::as_str), Some("policy"));
+                policy_ran += 1;
+                let source = result.source.clone().unwrap_or_default();
+                if result.status == PlanStatus::Solved && source.starts_with("policy") {
+                    let path = result.path.as_ref().unwrap();
+                    assert!(every_segment_safe(&world, path, scene.clearance));
+                    let goal = result.goal_index.unwrap();
+                    assert!(cands
+                        .iter()
+                        .any(|c| c.goal == goal && path.last() == Some(&c.q)));
+                    by_policy += 1;
+                }
+            }
+        }
     }
-    assert!(solved >= 3, "only {solved} scenes");
+    assert!(straight >= 6, "only {straight} straight lines");
+    assert!(policy_ran >= 1, "no scene without a straight line");
+    eprintln!("{straight} straight lines, policy ran {policy_ran} times, produced {by_policy}");
 }
 
 /// A checkpoint in the agreed layout, written with the safetensors crate directly.
