@@ -189,3 +189,126 @@ fn scenes_generate_writes_loadable_scenes_that_bench_plans() {
     assert_eq!(code, 2);
     assert!(out.contains("unknown_family"));
 }
+
+/// The candidate TD3 checkpoint kept in docs/results (any checkpoint of the UR10 environment
+/// would do: what is checked is how the plan reports who produced the path).
+const CANDIDATE_POLICY: &str = "docs/results/candidates/td3_prior_60k_seed1";
+
+#[test]
+fn with_a_policy_plan_says_whether_the_policy_a_fallback_or_a_straight_line_produced_the_path() {
+    let dir = temp_dir("policy");
+    let policy = repo(CANDIDATE_POLICY);
+    // Scenes 0-5 of table_medium seed 777: scene 4 has no certified straight line.
+    let (code, out) = prophet(&[
+        "scenes",
+        "generate",
+        "--family",
+        "table_medium",
+        "--count",
+        "6",
+        "--seed",
+        "777",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{out}");
+    let mut roles = Vec::new();
+    for i in 0..6 {
+        let scene = dir.join(format!("table_medium_{i:04}.json"));
+        let traj = dir.join(format!("{i}.traj.json"));
+        let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
+            .args([
+                "plan",
+                scene.to_str().unwrap(),
+                "--policy",
+                policy.to_str().unwrap(),
+                "-o",
+                traj.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "scene {i}");
+        let summary = String::from_utf8(out.stderr).unwrap();
+        let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
+        let report = &t["report"];
+        let source = report["source"].as_str().unwrap();
+        let tried: Vec<&str> = report["tried"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        assert_eq!(tried.last(), Some(&source.trim_end_matches("+repair")));
+        let role = report["policy"].as_str().unwrap();
+        match role {
+            "reached" => {
+                assert!(source.starts_with("policy"));
+                assert!(summary.contains("(the learned policy)"), "{summary}");
+            }
+            "fallback" => {
+                assert_eq!(tried[0], "policy");
+                assert!(!source.starts_with("policy"));
+                assert!(summary.contains("a fallback"), "{summary}");
+            }
+            "not_needed" => {
+                // The straight line, tried before the policy, which never ran.
+                assert_eq!(tried, ["optimizer"]);
+                assert_eq!(report["waypoints"], 2);
+                assert!(summary.contains("straight line"), "{summary}");
+            }
+            other => panic!("scene {i}: {other}"),
+        }
+        let (code, out) = prophet(&["check", scene.to_str().unwrap(), traj.to_str().unwrap()]);
+        assert_eq!(code, 0, "scene {i}: {out}");
+        roles.push(role.to_string());
+    }
+    assert!(roles.iter().any(|r| r == "not_needed"), "{roles:?}");
+    assert!(roles[4] != "not_needed", "{roles:?}");
+}
+
+#[test]
+fn bench_reports_each_sources_share_and_latency() {
+    let dir = temp_dir("bench-sources");
+    let (code, out) = prophet(&[
+        "scenes",
+        "generate",
+        "--family",
+        "table_medium",
+        "--count",
+        "6",
+        "--seed",
+        "777",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{out}");
+    let json = dir.join("bench.json");
+    let policy = repo(CANDIDATE_POLICY);
+    let (code, out) = prophet(&[
+        "bench",
+        dir.to_str().unwrap(),
+        "--policy",
+        policy.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0);
+    assert!(out.contains("source") && out.contains("all"), "{out}");
+    let b: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let sources = b["sources"].as_object().unwrap();
+    let plans = b["plans"].as_array().unwrap();
+    let solved = plans.iter().filter(|p| p["status"] == "solved").count();
+    assert_eq!(sources["all"]["solved"], solved);
+    // Each source's count is the number of plans that name it.
+    let mut total = 0;
+    for (name, s) in sources.iter().filter(|(n, _)| n.as_str() != "all") {
+        let n = plans
+            .iter()
+            .filter(|p| p["source"] == name.as_str())
+            .count();
+        assert_eq!(s["solved"], n, "{name}");
+        assert!(s["p50_ms"].as_f64().unwrap() <= s["max_ms"].as_f64().unwrap());
+        total += n;
+    }
+    assert_eq!(total, solved);
+}

@@ -1,6 +1,8 @@
 //! `prophet bench SCENE_OR_DIR...`: plan every scene `--repeat` times and tabulate, per scene
 //! family, success rate, certified rate, planning time percentiles, trajectory duration and
-//! joint path length.
+//! joint path length; then, over all plans, the same time percentiles overall and per source
+//! (what produced each solved plan's path: "optimizer" for the straight lines tried first and
+//! the optimiser, "policy", "sampler", with "+repair"), so that each source's own latency shows.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -76,6 +78,13 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
+/// Solved plans of one source (or of all sources).
+#[derive(Default)]
+struct BySource {
+    times_ms: Vec<f64>,
+    durations: Vec<f64>,
+}
+
 #[derive(Default)]
 struct Family {
     plans: usize,
@@ -97,6 +106,9 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
     let files = scene_files(&args.scenes)?;
     let mut families: BTreeMap<String, Family> = BTreeMap::new();
     let mut records = Vec::new();
+    let mut sources: BTreeMap<String, BySource> = BTreeMap::new();
+    let mut all = BySource::default();
+    let mut all_plans = 0usize;
     let policy = args.policy.load()?;
     for file in &files {
         let (scene, world) = load_scene(file)?;
@@ -112,6 +124,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
                 .plan(&world, &scene.start, &scene.goals, scene.clearance)
                 .map_err(|e| CliError::bad_input("bad_input", e.to_string()))?;
             fam.plans += 1;
+            all_plans += 1;
             let ms = result.timings.total.as_secs_f64() * 1e3;
             let mut record = json!({"scene": file.display().to_string(), "repeat": r, "status": result.status.kind(), "planning_ms": ms});
             if let (PlanStatus::Solved, Some(traj)) = (&result.status, &result.trajectory) {
@@ -153,7 +166,16 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
                     .sum();
                 fam.durations.push(traj.duration());
                 fam.lengths.push(length);
+                let by = sources
+                    .entry(result.source.clone().unwrap_or_default())
+                    .or_default();
+                for b in [by, &mut all] {
+                    b.times_ms.push(ms);
+                    b.durations.push(traj.duration());
+                }
                 record["source"] = json!(result.source);
+                record["tried"] = json!(result.tried);
+                record["waypoints"] = json!(result.path.as_ref().map_or(0, Vec::len));
                 record["certified"] = json!(segments_ok && limits_ok);
             } else {
                 *fam.failures
@@ -212,8 +234,37 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
                    "mean_path_length_rad": mean(&f.lengths), "failures": f.failures}),
         );
     }
+    // Over every family: all solved plans, then each source's.
+    println!(
+        "\n{:<16} {:>6} {:>8} {:>9} {:>9} {:>9} {:>10}",
+        "source", "solved", "share", "p50 ms", "p90 ms", "max ms", "duration s"
+    );
+    let mut by_source = serde_json::Map::new();
+    let rows = std::iter::once(("all".to_string(), &mut all))
+        .chain(sources.iter_mut().map(|(k, v)| (k.clone(), v)));
+    for (name, b) in rows {
+        b.times_ms.sort_by(f64::total_cmp);
+        let (p50, p90) = (percentile(&b.times_ms, 50.0), percentile(&b.times_ms, 90.0));
+        let max = b.times_ms.last().copied().unwrap_or(f64::NAN);
+        let duration = b.durations.iter().sum::<f64>() / b.durations.len().max(1) as f64;
+        println!(
+            "{:<16} {:>6} {:>7.1}% {:>9.2} {:>9.2} {:>9.2} {:>10.3}",
+            name,
+            b.times_ms.len(),
+            100.0 * b.times_ms.len() as f64 / all_plans.max(1) as f64,
+            p50,
+            p90,
+            max,
+            duration
+        );
+        by_source.insert(
+            name,
+            json!({"solved": b.times_ms.len(), "p50_ms": p50, "p90_ms": p90, "max_ms": max,
+                   "mean_duration_s": duration}),
+        );
+    }
     if let Some(path) = &args.json {
-        let out = json!({"families": summary, "plans": records, "time_limit_s": args.time_limit, "repeat": args.repeat});
+        let out = json!({"families": summary, "sources": by_source, "plans": records, "time_limit_s": args.time_limit, "repeat": args.repeat});
         std::fs::write(path, serde_json::to_string_pretty(&out).expect("JSON")).map_err(|e| {
             CliError::bad_input("unwritable_output", format!("{}: {e}", path.display()))
         })?;

@@ -129,6 +129,20 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
     let goal_index = args.goal.unwrap_or(result.goal_index.expect("solved"));
     let source = result.source.clone().expect("solved");
     let min_clearance = result.min_clearance.expect("solved");
+    // Whether the policy (when one is loaded) produced the path: the straight lines are tried
+    // before it, the optimiser and the sampler after it.
+    let (policy_role, by) = if source.starts_with("policy") {
+        ("reached", "the learned policy")
+    } else if policy.is_none() {
+        ("absent", "the planner without a policy")
+    } else if result.tried.iter().any(|t| t == "policy") {
+        ("fallback", "a fallback (the policy did not reach a goal)")
+    } else {
+        (
+            "not_needed",
+            "a certified straight line, tried before the policy",
+        )
+    };
     let out = json!({
         "format": "prophet.trajectory/1",
         "joint_names": world.chain().joint_names(),
@@ -144,6 +158,8 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
             "duration_s": traj.duration(),
             "waypoints": result.path.as_ref().map_or(0, Vec::len),
             "goal_candidates": result.candidates,
+            "policy": policy_role,
+            "tried": result.tried,
         }
     });
     let text = serde_json::to_string_pretty(&out).expect("JSON");
@@ -153,13 +169,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         })?,
         None => println!("{text}"),
     }
-    let by = if source.starts_with("policy") {
-        "the learned policy"
-    } else if policy.is_some() {
-        "a fallback (the policy did not reach a goal)"
-    } else {
-        "the planner without a policy"
-    };
+
     eprintln!(
         "prophet plan: reached goal {goal_index} via {source} ({by}); min clearance {min_clearance:.4} m; duration {:.3} s; planning {:.0} us (ik {:.0}, path {:.0}, certify {:.0}, timing {:.0})",
         traj.duration(),

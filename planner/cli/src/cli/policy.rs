@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use prophet_ik::Chain;
-use prophet_planner::policy_source::PolicySource;
+use prophet_planner::policy_source::{PolicySource, PolicySourceSettings, CONNECT_EVERY_DEFAULT};
 use prophet_planner::{Planner, PlannerSettings};
 
 use super::common::CliError;
@@ -21,6 +21,10 @@ pub struct PolicyArgs {
     /// when it exists (a missing default means: no policy); a folder named explicitly must load.
     #[arg(long, default_value = DEFAULT_POLICY)]
     pub policy: String,
+    /// Every this many rollout steps the policy source tries the certified straight segment to
+    /// the nearest candidate and ends there when it certifies (0: never).
+    #[arg(long, default_value_t = CONNECT_EVERY_DEFAULT)]
+    pub policy_connect_every: usize,
 }
 
 impl PolicyArgs {
@@ -33,7 +37,11 @@ impl PolicyArgs {
         if self.policy == DEFAULT_POLICY && !path.exists() {
             return Ok(None);
         }
-        PolicySource::load(path)
+        let settings = PolicySourceSettings {
+            connect_every: self.policy_connect_every,
+            ..PolicySourceSettings::default()
+        };
+        PolicySource::load_with(path, settings)
             .map(Some)
             .map_err(|e| CliError::bad_input(e.kind(), format!("policy {}: {e}", path.display())))
     }
