@@ -120,6 +120,16 @@ pub struct ExperimentArgs {
     /// Table 5 only: the base algorithms, comma-separated (default ddpg,td3,sac).
     #[arg(long, default_value = "ddpg,td3,sac")]
     pub algos: String,
+    /// Every run with the straight-line action prior (`prophet train --prior`, a departure from
+    /// the paper, docs/paper-notes.md), with `--burn-in` and `--residual-alpha` passed on.
+    #[arg(long)]
+    pub prior: bool,
+    /// With `--prior`: critic updates before the first actor update.
+    #[arg(long, default_value_t = 2_000, requires = "prior")]
+    pub burn_in: u64,
+    /// With `--prior`: the critic's weight against the residual's size (TD3+BC's alpha).
+    #[arg(long, default_value_t = 2.5, requires = "prior")]
+    pub residual_alpha: f64,
 }
 
 #[cfg(not(feature = "train"))]
@@ -313,6 +323,8 @@ mod with_training {
         eval_episodes: usize,
         complexity_episodes: usize,
         demos: Option<u32>,
+        /// `--prior`: (burn-in, residual alpha).
+        prior: Option<(u64, f64)>,
         bins: Vec<EpisodeRange>,
     }
 
@@ -351,6 +363,7 @@ mod with_training {
                 eval_episodes: args.eval_episodes.unwrap_or(eval_episodes),
                 complexity_episodes: args.complexity_episodes.unwrap_or(complexity_episodes),
                 demos: args.demos,
+                prior: args.prior.then_some((args.burn_in, args.residual_alpha)),
                 bins,
             }
         }
@@ -612,6 +625,15 @@ mod with_training {
         if let (Some(d), true) = (budget.demos, variant.pac || variant.eds) {
             a.extend(["--demos".to_string(), d.to_string()]);
         }
+        if let Some((burn_in, alpha)) = budget.prior {
+            a.extend([
+                "--prior".to_string(),
+                "--burn-in".to_string(),
+                burn_in.to_string(),
+                "--residual-alpha".to_string(),
+                alpha.to_string(),
+            ]);
+        }
         a
     }
 
@@ -839,6 +861,14 @@ mod with_training {
                 b.eval_every,
                 b.eval_episodes
             );
+            if let Some((burn_in, alpha)) = b.prior {
+                let _ = writeln!(
+                    out,
+                    "Every actor has the straight-line action prior (`--prior`, a departure \
+                     from the paper: docs/paper-notes.md), {burn_in} critic updates before the \
+                     first actor update, residual weight alpha = {alpha}.\n"
+                );
+            }
         }
     }
 
