@@ -585,7 +585,12 @@ fn prophet_client_writes_what_prophet_plan_writes_with_the_same_exit_codes() {
             .collect::<BTreeSet<_>>()
     };
     assert_eq!(keys(&t), keys(&plan_out));
-    assert!(keys(&plan_out["report"]).is_subset(&keys(&t["report"])));
+    // Every report field of `prophet plan` except the path sources' log ("policy": whether the
+    // policy produced the path, "tried": the sources tried), which the wire does not carry
+    // (docs/ipc.md).
+    let mut plan_report = keys(&plan_out["report"]);
+    plan_report.retain(|k| k != "policy" && k != "tried");
+    assert!(plan_report.is_subset(&keys(&t["report"])));
     assert_eq!(
         t["points"][0]["positions"],
         plan_out["points"][0]["positions"]

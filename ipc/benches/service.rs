@@ -15,6 +15,9 @@
 //! for that same request) and the difference of the two p50s, with the spread of both over the
 //! rounds.
 //!
+//! `PROPHET_IPC_BENCH_ALL_POLL=1` runs the server with every idle worker polling the port
+//! (`ServerSettings::all_workers_poll`, the design before the poll turn) for comparison.
+//!
 //! `PROPHET_IPC_BENCH_PLACEMENT=1` adds, round by round, how many server workers last ran on the
 //! client's CPU (sampled from `/proc` every 50 requests, outside the timing).
 
@@ -142,6 +145,7 @@ fn run_server(service: String) {
         workers,
         ..Default::default()
     };
+    settings.all_workers_poll = std::env::var_os("PROPHET_IPC_BENCH_ALL_POLL").is_some();
     if let Some(hot) = var("PROPHET_IPC_BENCH_SERVER_HOT_US") {
         settings.backoff.hot = Duration::from_micros(hot);
         settings.backoff.spin = settings.backoff.spin.max(settings.backoff.hot);
@@ -551,7 +555,12 @@ fn main() {
     for workers in [2usize, 1] {
         let server = ServerProcess::spawn(&workers.to_string(), workers, &[]);
         let mut c = server.connect(None);
-        println!("## {workers} worker(s), load average {}", load());
+        let polling = if std::env::var_os("PROPHET_IPC_BENCH_ALL_POLL").is_some() {
+            "every idle worker polls (PROPHET_IPC_BENCH_ALL_POLL)"
+        } else {
+            "one idle worker polls at a time"
+        };
+        println!("## {workers} worker(s), {polling}, load average {}", load());
         if workers == 2 {
             // 1. Round trip of a request that plans nothing.
             for i in 0..1000 {

@@ -71,6 +71,9 @@ pub struct ServerSettings {
     pub planner: PlannerSettings,
     /// How idle workers poll the port.
     pub backoff: BackoffSettings,
+    /// Every idle worker polls the port, instead of one at a time (default false: one holds
+    /// the turn, the others sleep; `turn.rs` says why). For comparisons.
+    pub all_workers_poll: bool,
     /// How often the main thread looks for dead nodes to clean up (default 1 s).
     pub cleanup_interval: Duration,
 }
@@ -82,6 +85,7 @@ impl Default for ServerSettings {
             workers: 0,
             planner: PlannerSettings::default(),
             backoff: BackoffSettings::default(),
+            all_workers_poll: false,
             cleanup_interval: Duration::from_secs(1),
         }
     }
@@ -366,7 +370,9 @@ impl Worker {
         // How long a follower sleeps before it looks at the port itself: short after requests
         // were seen waiting (several clients), doubling up to `max_sleep` while none are.
         let mut nap = first_nap;
-        let mut leading = self.turn.try_take();
+        // Without the turn every worker leads all the time.
+        let shared = !self.settings.all_workers_poll;
+        let mut leading = !shared || self.turn.try_take();
         loop {
             if !leading {
                 // Idle: free the last answer now.
@@ -391,13 +397,15 @@ impl Worker {
                 Ok(Some(active)) => {
                     // Hand the port over before the work; with more requests waiting, wake a
                     // follower to take the next one meanwhile.
-                    self.turn.give_up();
-                    if self.server.has_requests().unwrap_or(false) {
-                        self.turn.wake_one();
+                    if shared {
+                        self.turn.give_up();
+                        if self.server.has_requests().unwrap_or(false) {
+                            self.turn.wake_one();
+                        }
                     }
                     self.handle(active);
                     backoff.reset();
-                    leading = self.turn.try_take();
+                    leading = !shared || self.turn.try_take();
                     if !leading {
                         // Another worker took the port meanwhile: several clients are active.
                         nap = first_nap;
