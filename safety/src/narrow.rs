@@ -41,7 +41,7 @@
 //! when EPA fails, the result is the best support gap over 26 fixed directions, a sound lower
 //! bound.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::{Mat3, Pose, Vector};
@@ -75,7 +75,7 @@ pub struct Hull {
 }
 
 /// Cells per side of each face of a hull's cube map.
-const START_CELLS: usize = 16;
+const START_CELLS: usize = 32;
 
 /// How far a cell is grown (in the face's coordinates) and how much a neighbour may beat a
 /// vertex (relative to their distance) before the vertex is left out of a cell: both cover
@@ -113,10 +113,10 @@ fn face_axes(face: usize) -> (usize, f64, usize, usize) {
 }
 
 /// The part of the convex polygon `poly` (face coordinates) where `a u + b v + c >= 0`
-/// (Sutherland-Hodgman).
-fn clip(poly: &[(f64, f64)], a: f64, b: f64, c: f64) -> Vec<(f64, f64)> {
+/// (Sutherland-Hodgman), into `out`.
+fn clip(poly: &[(f64, f64)], a: f64, b: f64, c: f64, out: &mut Vec<(f64, f64)>) {
+    out.clear();
     let f = |p: (f64, f64)| a * p.0 + b * p.1 + c;
-    let mut out = Vec::with_capacity(poly.len() + 1);
     for (k, &p) in poly.iter().enumerate() {
         let q = poly[(k + 1) % poly.len()];
         let (fp, fq) = (f(p), f(q));
@@ -128,16 +128,45 @@ fn clip(poly: &[(f64, f64)], a: f64, b: f64, c: f64) -> Vec<(f64, f64)> {
             out.push((p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)));
         }
     }
-    out
 }
 
-/// `poly` cut to the square `[u0, u1] x [v0, v1]`.
-fn clip_box(poly: &[(f64, f64)], u0: f64, u1: f64, v0: f64, v1: f64) -> Vec<(f64, f64)> {
-    let p = clip(poly, 1.0, 0.0, -u0);
-    let p = clip(&p, -1.0, 0.0, u1);
-    let p = clip(&p, 0.0, 1.0, -v0);
-    clip(&p, 0.0, -1.0, v1)
+/// Whether the convex polygon `poly` meets the square `[u0, u1] x [v0, v1]` (`tmp`, `tmp2`:
+/// buffers).
+fn meets_box(
+    poly: &[(f64, f64)],
+    (u0, u1, v0, v1): (f64, f64, f64, f64),
+    tmp: &mut Vec<(f64, f64)>,
+    tmp2: &mut Vec<(f64, f64)>,
+) -> bool {
+    clip(poly, 1.0, 0.0, -u0, tmp);
+    clip(tmp, -1.0, 0.0, u1, tmp2);
+    clip(tmp2, 0.0, 1.0, -v0, tmp);
+    clip(tmp, 0.0, -1.0, v1, tmp2);
+    !tmp2.is_empty()
 }
+
+/// Cube-map hulls already built in this process, by their input points (robot links are the
+/// same in every world): at most [`HULL_CACHE`] of them.
+fn shared_hull(poly: &ConvexPolyhedron) -> Arc<Hull> {
+    static CACHE: OnceLock<Mutex<Vec<(Vec<Vector>, Arc<Hull>)>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    let points = poly.points();
+    if let Ok(c) = cache.lock() {
+        if let Some((_, h)) = c.iter().find(|(p, _)| p.as_slice() == points) {
+            return h.clone();
+        }
+    }
+    let hull = Arc::new(Hull::new(poly));
+    if let Ok(mut c) = cache.lock() {
+        if c.len() < HULL_CACHE {
+            c.push((points.to_vec(), hull.clone()));
+        }
+    }
+    hull
+}
+
+/// At most this many hulls are kept by [`shared_hull`].
+const HULL_CACHE: usize = 256;
 
 impl Hull {
     /// The hull of a parry convex polyhedron with the candidates of every cube-map cell.
@@ -176,6 +205,8 @@ impl Hull {
         let width = 2.0 / START_CELLS as f64;
         let edge = |i: usize| -1.0 + i as f64 * width;
         let index = |x: f64| (((x + 1.0) / width).floor().max(0.0) as usize).min(START_CELLS - 1);
+        let (mut cone, mut next, mut tmp, mut tmp2) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (v, p) in points.iter().enumerate() {
             if adj[v].is_empty() {
                 for l in &mut lists {
@@ -186,11 +217,13 @@ impl Hull {
             for face in 0..6 {
                 let (major, sign, ua, va) = face_axes(face);
                 let e = 1.0 + CELL_SLACK;
-                let mut cone = vec![(-e, -e), (e, -e), (e, e), (-e, e)];
+                cone.clear();
+                cone.extend_from_slice(&[(-e, -e), (e, -e), (e, e), (-e, e)]);
                 for &w in &adj[v] {
                     let g = *p - points[w as usize];
                     let slack = CELL_SLACK * g.length();
-                    cone = clip(&cone, g[ua], g[va], sign * g[major] + slack);
+                    clip(&cone, g[ua], g[va], sign * g[major] + slack, &mut next);
+                    std::mem::swap(&mut cone, &mut next);
                     if cone.is_empty() {
                         break;
                     }
@@ -204,14 +237,13 @@ impl Hull {
                 }
                 for i in index(u0 - CELL_SLACK)..=index(u1 + CELL_SLACK) {
                     for j in index(v0 - CELL_SLACK)..=index(v1 + CELL_SLACK) {
-                        let part = clip_box(
-                            &cone,
+                        let cell = (
                             edge(i) - CELL_SLACK,
                             edge(i + 1) + CELL_SLACK,
                             edge(j) - CELL_SLACK,
                             edge(j + 1) + CELL_SLACK,
                         );
-                        if !part.is_empty() {
+                        if meets_box(&cone, cell, &mut tmp, &mut tmp2) {
                             lists[(face * START_CELLS + i) * START_CELLS + j].push(v as u32);
                         }
                     }
@@ -316,7 +348,7 @@ impl Convex {
         }
         if let Some(p) = shape.as_convex_polyhedron() {
             return Some(Convex {
-                core: Core::Hull(Arc::new(Hull::new(p))),
+                core: Core::Hull(shared_hull(p)),
                 radius: 0.0,
             });
         }
