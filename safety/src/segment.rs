@@ -54,9 +54,9 @@
 //!   (a prismatic joint adds `|dq_k| tau`), and stays at least `margin` away while
 //!   `D_n(tau) <= d - margin`.
 //!
-//! With `R = H + margin + D(tau)` both hold when `f(tau) = D_n(tau) <= d - margin`; `f` grows
-//! with `tau` and `f(lambda tau) <= lambda f(tau)` for `lambda` in [0, 1] (no constant term), so
-//! `tau f^-1`-style shrinking of any trial step gives a valid one. The sums run over the joints
+//! With `R = H + margin + D(tau)` both hold when `D_n(tau) <= d - margin`; `D_n` grows with
+//! `tau` and `D_n(lambda tau) <= lambda D_n(tau)` for `lambda` in [0, 1] (no constant term), so a
+//! trial step shrunk by `(d - margin) / D_n(tau)` is a valid one. The sums run over the joints
 //! between the two sides (all upstream joints against an obstacle). A pair advances by the
 //! larger of the two steps: each alone is a valid horizon.
 //!
@@ -276,34 +276,52 @@ impl Near {
         tau * (self.alpha + self.beta * r) + 0.5 * self.gamma * tau * tau
     }
 
-    /// A `tau` with `D_n(tau) <= gap` (`R` as in [`Near::reach`]): the root of the linear part
-    /// (too long), shrunk by `gap / D_n` (then valid, `D_n` having no constant term), and
-    /// bisected between the two a few times.
+    /// A `tau` with `D_n(tau) <= gap` (`R` as in [`Near::reach`]). With `D(tau) <= a tau + b
+    /// tau^2 / 2` (the whole-body bound's sphere form or its capsule form),
+    /// `D_n(tau) <= p tau + q tau^2 + c tau^3`. Its root lies below `u`, one Newton step on
+    /// that convex cubic from the root of `p tau + q tau^2` (which lies above it), so
+    /// `c tau^3 <= c u tau^2` there and the root of `p tau + (q + c u) tau^2 = gap` is a valid
+    /// step; so is the root from the static form
+    /// `D(tau) <= a_s tau` (no cubic term), and the largest of the three is taken (shrunk by
+    /// `gap / D_n(tau)` while rounding leaves it too long: `D_n` has no constant term, so
+    /// `D_n(lambda tau) <= lambda D_n(tau)` for `lambda <= 1`; 0 if still too long).
     #[inline]
     fn step(&self, far: &Speed, margin: f64, gap: f64) -> f64 {
-        let slope = self.alpha + self.beta * (self.h + margin);
-        if !(slope > 0.0) {
+        let p = self.alpha + self.beta * (self.h + margin);
+        if !(p > 0.0 && gap > 0.0) {
             return 0.0;
         }
-        let mut hi = gap / slope;
-        let f = self.reach(far, margin, hi);
-        if !(f > gap) {
-            return if f.is_finite() { hi } else { 0.0 };
-        }
-        let mut lo = hi * (gap / f);
-        for _ in 0..4 {
-            let mid = 0.5 * (lo + hi);
-            if self.reach(far, margin, mid) <= gap {
-                lo = mid;
+        let root = |q: f64| {
+            if q > 0.0 {
+                2.0 * gap / (p + (p * p + 4.0 * q * gap).sqrt())
             } else {
-                hi = mid;
+                gap / p
             }
+        };
+        // From a quadratic form `D(tau) <= a tau + b tau^2 / 2`.
+        let from = |a: f64, b: f64| {
+            let (q, c) = (self.beta * a + 0.5 * self.gamma, 0.5 * self.beta * b);
+            // One Newton step on the convex cubic from the quadratic root (above the cubic's
+            // root) stays above it.
+            let t = root(q);
+            let g = p * t + q * t * t + c * t * t * t - gap;
+            let u = (t - g / (p + 2.0 * q * t + 3.0 * c * t * t)).min(t);
+            root(q + c * u)
+        };
+        // The static form `D(tau) <= a_s tau` gives `p tau + (beta a_s + gamma / 2) tau^2`, no
+        // cubic term.
+        let tau = from(far.a, far.b)
+            .max(from(far.a2, far.b2))
+            .max(root(self.beta * far.a_s + 0.5 * self.gamma));
+        let mut tau = tau;
+        for _ in 0..4 {
+            let f = self.reach(far, margin, tau);
+            if f <= gap {
+                return tau;
+            }
+            tau *= (gap / f) * (1.0 - 1e-12);
         }
-        if self.reach(far, margin, lo) <= gap {
-            lo
-        } else {
-            0.0
-        }
+        0.0
     }
 }
 
@@ -938,6 +956,44 @@ mod tests {
             }
         }
         assert!(checked > 100_000, "{checked}");
+    }
+
+    #[test]
+    fn the_near_part_step_keeps_its_reach_within_the_gap_and_close_to_the_root() {
+        let mut rng = ChaCha8Rng::seed_from_u64(14);
+        for _ in 0..10_000 {
+            let mut r = |hi: f64| rng.random_range(0.0..hi);
+            let far = Speed {
+                a: r(2.0),
+                b: r(2.0),
+                a_s: r(3.0),
+                a2: r(2.0),
+                b2: r(2.0),
+            };
+            let near = Near {
+                alpha: r(0.5),
+                beta: r(1.0),
+                gamma: r(1.0),
+                h: r(0.3),
+            };
+            let (margin, gap) = (r(0.05), r(0.1));
+            let tau = near.step(&far, margin, gap);
+            assert!(near.reach(&far, margin, tau) <= gap, "{near:?} {far:?}");
+            // The root by bisection (the reach grows with tau).
+            let (mut lo, mut hi) = (0.0, 1e6);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if near.reach(&far, margin, mid) <= gap {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            assert!(
+                tau <= lo * (1.0 + 1e-9) && tau >= 0.5 * lo,
+                "{tau} vs root {lo}"
+            );
+        }
     }
 
     #[test]
