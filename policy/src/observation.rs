@@ -9,7 +9,7 @@
 //! | `[0, n)`                      | joint positions, `(q - mid) / half_range` per joint       | limits to [-1, 1] (unbounded: `q / pi`) |
 //! | `[n, n+3)`                    | TCP position error `p_goal - p_tcp`, world frame          | / `position_scale` (1 m)      |
 //! | `[n+3, n+6)`                  | TCP orientation error, rotation vector of `R_goal R_tcp^T`, world frame | / `rotation_scale` (pi rad) |
-//! | `[n+6, 2n+6)`                 | joint offset `q_goal - q` to the nearest IK goal (Euclidean in joint space) | / `joint_offset_scale` (pi rad) |
+//! | `[n+6, 2n+6)`                 | joint offset `q_goal - q` to the nearest IK goal (Euclidean in joint space; of the configurations `EnvConfig::goal_choice` keeps) | / `joint_offset_scale` (pi rad) |
 //! | `[2n+6, 2n+6+4L)`             | per body: closest-obstacle distance, then the unit direction towards it (world frame, zero beyond range) | distance / `distance_scale` (2 m, the safety crate's feature range), clamped to [-1, 1] |
 //! | `[2n+6+4L, 3n+6+4L)`          | the previous action (zero on the first step)              | already in [-1, 1]            |
 //!
