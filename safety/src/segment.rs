@@ -474,6 +474,24 @@ impl CollisionWorld {
             }
             (None, None) => return None,
         };
+        self.near_terms(s, qa, qb, centre, h, moving, lo)
+    }
+
+    /// The terms of [`Near`] for the points of body `moving` near `centre` (world, at the
+    /// placed configuration), with the motion measured relative to frame `lo`: `alpha` and
+    /// `gamma` alone bound the motion of the material point at `centre` when it is a point of
+    /// `moving` (`R = 0`).
+    #[allow(clippy::too_many_arguments)]
+    fn near_terms(
+        &self,
+        s: &Scratch,
+        qa: &[f64],
+        qb: &[f64],
+        centre: Point3<f64>,
+        h: f64,
+        moving: usize,
+        lo: usize,
+    ) -> Option<Near> {
         let joints = self.chain.joints();
         let body = &self.bodies[moving];
         if lo >= body.frame {
@@ -819,6 +837,25 @@ impl CollisionWorld {
         self.first_violation(s, margin)
     }
 
+    /// The motion bound of a violation's witness point on its moving side (the robot body
+    /// against an obstacle, the downstream body of a self pair, relative to the other's frame):
+    /// `alpha tau + gamma tau^2 / 2` ([`Self::near_terms`] at the point); `None` when the two
+    /// sides do not move relative to each other.
+    fn witness_motion(&self, s: &Scratch, qa: &[f64], qb: &[f64], v: &Violation) -> Option<Near> {
+        let (point, moving, lo) = match v.other_body {
+            None => (v.hit.pa, v.body, 0),
+            Some(j) => {
+                let (fi, fj) = (self.bodies[v.body].frame, self.bodies[j].frame);
+                if fi <= fj {
+                    (v.hit.pb, j, fi)
+                } else {
+                    (v.hit.pa, v.body, fj)
+                }
+            }
+        };
+        self.near_terms(s, qa, qb, to_point(point), 0.0, moving, lo)
+    }
+
     /// The first sample `t` in `(from, to]` where the configuration is valid, with the sample
     /// before it (`from` for the first), `None` if none is. Samples are `step` apart (the step
     /// doubles after each sample when `grow`), and `to` is always the last. Samples that the
@@ -884,7 +921,25 @@ impl CollisionWorld {
             .max(v.hit.dist);
             let gap = margin - upper;
             if gap > 0.0 {
-                invalid_before = t + speed.step(gap);
+                // Apart, the distance stays below that of the two witness points, which grows
+                // at most by the motion of the moving side's one (its own motion bound:
+                // `near_terms` at that point with `R = 0`).
+                let point = if along > 0.0 {
+                    self.witness_motion(s, qa, qb, &v)
+                } else {
+                    None
+                };
+                let step = point.map_or(0.0, |n| {
+                    let (a, c) = (n.alpha, n.gamma);
+                    if c > 0.0 {
+                        2.0 * gap / (a + (a * a + 2.0 * c * gap).sqrt())
+                    } else if a > 0.0 {
+                        gap / a
+                    } else {
+                        f64::INFINITY
+                    }
+                });
+                invalid_before = t + speed.step(gap).max(step);
             }
         }
         None
@@ -1051,7 +1106,21 @@ mod tests {
                         continue;
                     };
                     let (f0, f1) = (frames0[fb.frame].inverse(), frames1[fb.frame].inverse());
-                    for v in poly.points() {
+                    // The bound of each vertex as a point of its own (`R = 0` at the vertex:
+                    // the witness-point bound of the unsafe-interval search).
+                    let own: Vec<Near> = world.with_scratch(|s| {
+                        world.place_bodies(&at(t0), s);
+                        poly.points()
+                            .iter()
+                            .map(|v| {
+                                let w0 = to_isometry(&poses0[moving]) * to_point(*v);
+                                world
+                                    .near_terms(s, &qa, &qb, w0, 0.0, moving, fb.frame)
+                                    .expect("bodies on different frames")
+                            })
+                            .collect()
+                    });
+                    for (v, own) in poly.points().iter().zip(&own) {
                         let w0 = to_isometry(&poses0[moving]) * to_point(*v);
                         let r = (w0 - o).norm();
                         let bound =
@@ -1062,6 +1131,11 @@ mod tests {
                         assert!(
                             moved <= bound * (1.0 + 1e-9) + 1e-12,
                             "pair {i}-{j}: moved {moved} > near bound {bound}"
+                        );
+                        let point = tau * own.alpha + 0.5 * own.gamma * tau * tau;
+                        assert!(
+                            moved <= point * (1.0 + 1e-9) + 1e-12,
+                            "pair {i}-{j}: moved {moved} > point bound {point}"
                         );
                         checked += 1;
                     }
