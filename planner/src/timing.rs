@@ -466,6 +466,7 @@ fn topp_ra(
         lines_hi.clear();
         let iv = &intervals[i];
         accel_lines(&iv.start.0, &iv.start.1, amax, lines_lo, lines_hi);
+        let (start_lo, start_hi) = (lines_lo.len(), lines_hi.len());
         accel_lines_at_end(
             &iv.end.0,
             &iv.end.1,
@@ -474,6 +475,14 @@ fn topp_ra(
             lines_lo,
             lines_hi,
         );
+        // On a straight piece the end's lines repeat the start's bit for bit; the bounds are
+        // minima and maxima over the lines, so dropping the copies changes no value.
+        if lines_lo[start_lo..] == lines_lo[..start_lo]
+            && lines_hi[start_hi..] == lines_hi[..start_hi]
+        {
+            lines_lo.truncate(start_lo);
+            lines_hi.truncate(start_hi);
+        }
     };
     for i in (0..n - 1).rev() {
         let delta = svals[i + 1] - svals[i];
