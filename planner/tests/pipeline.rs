@@ -439,7 +439,11 @@ fn when_the_repair_of_a_first_sources_path_fails_the_optimiser_and_sampler_still
         &["fixed".to_string(), "fixed+repair".to_string()]
     );
     let source = r.source.clone().unwrap();
-    assert!(source == "optimizer" || source == "sampler", "{:?}", r.tried);
+    assert!(
+        source == "optimizer" || source == "sampler",
+        "{:?}",
+        r.tried
+    );
     assert_eq!(r.tried.last(), Some(&source));
     let path = r.path.unwrap();
     assert!(path
