@@ -264,12 +264,6 @@ impl Hull {
         }
     }
 
-    /// The vertices.
-    #[cfg(test)]
-    pub fn points(&self) -> &[Vector] {
-        &self.points
-    }
-
     /// Candidates per cell, on average.
     #[cfg(test)]
     pub fn mean_candidates(&self) -> f64 {
