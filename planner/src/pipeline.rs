@@ -354,13 +354,29 @@ impl Context<'_> {
     /// (the whole line, usually known from the memo, and the two halves); the checks of the
     /// deeper levels are shorter, and so cheaper.
     pub fn shortcut(&self, path: &[Vec<f64>], deadline: Instant) -> Option<Vec<Vec<f64>>> {
+        match self.shortcut_partial(path, deadline)? {
+            (short, true) => Some(short),
+            (_, false) => None,
+        }
+    }
+
+    /// [`Self::shortcut`] that keeps going past a segment between consecutive waypoints that
+    /// is not certified: that segment is kept as it is, and the rest is shortcut around it.
+    /// Returns the path and whether every segment of it is certified (`None` only when
+    /// `deadline` passes). A path that is not all certified is shorter to repair than `path`.
+    pub fn shortcut_partial(
+        &self,
+        path: &[Vec<f64>],
+        deadline: Instant,
+    ) -> Option<(Vec<Vec<f64>>, bool)> {
         let n = path.len();
         if n < 2 {
-            return Some(path.to_vec());
+            return Some((path.to_vec(), true));
         }
         // Kept waypoint indices, in order; the stack holds the intervals still to join, the
         // next one (in path order) on top.
         let mut kept = vec![0usize];
+        let mut certified = true;
         let mut stack = vec![(0usize, n - 1)];
         while let Some((i, j)) = stack.pop() {
             if Instant::now() >= deadline {
@@ -369,7 +385,8 @@ impl Context<'_> {
             if self.segment_is_certified(&path[i], &path[j]) {
                 kept.push(j);
             } else if j == i + 1 {
-                return None;
+                kept.push(j);
+                certified = false;
             } else {
                 let mid = i + (j - i) / 2;
                 stack.push((mid, j));
@@ -390,7 +407,16 @@ impl Context<'_> {
             }
             out.push(next);
         }
-        Some(out.into_iter().map(|i| path[i].clone()).collect())
+        // Uncertified segments may have been dropped over; say so only if one is left.
+        if !certified {
+            certified = out
+                .windows(2)
+                .all(|w| self.segment_is_certified(&path[w[0]], &path[w[1]]));
+        }
+        Some((
+            out.into_iter().map(|i| path[i].clone()).collect(),
+            certified,
+        ))
     }
 
     /// Repairs `path` with the safety crate's SQP within `deadline`; `Some` only when certified.

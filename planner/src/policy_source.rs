@@ -25,9 +25,11 @@
 //! actor goes straight) are then shortcut by [`Context::shortcut`]: from each kept waypoint the
 //! farther later waypoint joined by a certified straight segment, through the plan's memo of
 //! segment checks. The result is handed over certified, ending on the same candidate, with few
-//! waypoints for the timing. When some step of the rollout is not certified at the planner's
-//! margin (the rollout only checks its configurations, at the trained `collision_margin`), the
-//! whole rollout is handed over uncertified instead, and the planner repairs it.
+//! waypoints for the timing. When some step of the rollout that the shortcut cannot skip is
+//! not certified at the planner's margin (the rollout only checks its configurations, at the
+//! trained `collision_margin`), that step is kept as it is, the rest is shortcut around it
+//! ([`Context::shortcut_partial`]), and the path is handed over uncertified: the planner
+//! repairs it (fewer waypoints than the rollout's), or moves on to the next source.
 
 use std::path::Path;
 use std::time::Instant;
@@ -313,19 +315,12 @@ impl PathSource for PolicySource {
         deadline: Instant,
     ) -> Option<FoundPath> {
         let (path, candidate) = self.rollout_path(ctx, start, candidates, deadline)?;
-        Some(match ctx.shortcut(&path, deadline) {
-            Some(path) => FoundPath {
-                path,
-                candidate,
-                repaired: false,
-                certified: true,
-            },
-            None => FoundPath {
-                path,
-                candidate,
-                repaired: false,
-                certified: false,
-            },
+        let (path, certified) = ctx.shortcut_partial(&path, deadline)?;
+        Some(FoundPath {
+            path,
+            candidate,
+            repaired: false,
+            certified,
         })
     }
 }

@@ -566,6 +566,33 @@ fn a_shortcut_keeps_the_ends_and_a_subsequence_of_waypoints_and_certifies_every_
                 refused += 1;
             }
         }
+        // The partial shortcut: the same when it certifies; otherwise every segment it keeps
+        // is certified or a step of the path.
+        let (partial, certified) = ctx.shortcut_partial(&path, deadline).unwrap();
+        assert_eq!(partial.first(), path.first(), "case {case}");
+        assert_eq!(partial.last(), path.last(), "case {case}");
+        let at: Vec<usize> = partial
+            .iter()
+            .map(|q| path.iter().position(|p| p == q).unwrap())
+            .collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "case {case}: in order");
+        let safe_segments: Vec<bool> = partial.windows(2).map(|w| safe(&w[0], &w[1])).collect();
+        assert_eq!(certified, safe_segments.iter().all(|&ok| ok), "case {case}");
+        if all_safe {
+            assert!(certified, "case {case}");
+        }
+        for (k, ok) in safe_segments.iter().enumerate() {
+            if !ok {
+                assert_eq!(
+                    at[k + 1],
+                    at[k] + 1,
+                    "case {case}: only steps of the path fail"
+                );
+            }
+        }
+        if certified {
+            assert_eq!(Some(partial), ctx.shortcut(&path, deadline), "case {case}");
+        }
     }
     assert!(
         shortened >= 10,

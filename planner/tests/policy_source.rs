@@ -346,28 +346,38 @@ fn the_policy_source_hands_over_a_certified_shortcut_of_its_rollout_ending_on_th
                 "scene {index}: a safe rollout is always shortcut"
             );
         }
+        // The shortcut: a subsequence of the rollout with both ends kept.
+        let at = subsequence_indices(&f.path, &raw).expect("a subsequence of the rollout");
+        assert_eq!(at[0], 0);
+        assert_eq!(*at.last().unwrap(), raw.len() - 1);
+        assert_eq!(f.path.last().unwrap(), &cands[candidate].q);
         if f.certified {
-            // The shortcut: a subsequence of the rollout with both ends kept and every segment
-            // safe (it may skip steps of the rollout that are not).
-            let at = subsequence_indices(&f.path, &raw).expect("a subsequence of the rollout");
-            assert_eq!(at[0], 0);
-            assert_eq!(*at.last().unwrap(), raw.len() - 1);
-            assert_eq!(f.path.last().unwrap(), &cands[candidate].q);
+            // Every segment safe (it may skip steps of the rollout that are not).
             assert!(every_segment_safe(&world, &f.path, scene.clearance));
             if f.path.len() < raw.len() {
                 shortened += 1;
             }
         } else {
-            // A step of the rollout that the shortcut cannot skip is not certified: the
-            // rollout goes to the repair as it is.
+            // Some step of the rollout that the shortcut could not skip is not certified: it
+            // is kept as it is (for the repair), and every other segment is safe.
             assert!(!every_segment_safe(&world, &raw, scene.clearance));
-            assert_eq!(f.path, raw);
+            let mut unsafe_steps = 0;
+            for (k, w) in f.path.windows(2).enumerate() {
+                if !world
+                    .segment_is_safe(&w[0], &w[1], scene.clearance)
+                    .is_safe()
+                {
+                    assert_eq!(at[k + 1], at[k] + 1, "scene {index}: only raw steps fail");
+                    unsafe_steps += 1;
+                }
+            }
+            assert!(unsafe_steps >= 1);
             handed_raw += 1;
         }
     }
     assert!(
         shortened >= 3,
-        "only {shortened} rollouts shortened ({handed_raw} handed over raw)"
+        "only {shortened} rollouts shortened ({handed_raw} handed over for repair)"
     );
 }
 
