@@ -67,6 +67,7 @@ use parry3d_f64::math::{Pose, Rot3, Vector};
 use parry3d_f64::shape::SharedShape;
 use prophet_ik::{Chain, Shape};
 use prophet_planner::pipeline::GoalFailure;
+use prophet_planner::policy_source::PolicySource;
 use prophet_planner::timing::TimedTrajectory;
 use prophet_planner::{PlanResult, PlanStatus, Planner, PlannerSettings};
 use prophet_safety::generate::{generate, Family, GeneratorSettings, Variant};
@@ -547,18 +548,36 @@ struct Tally {
     /// Unsolved plans that ended after the budget.
     late_unsolved: usize,
     failures: Vec<String>,
+    /// Solved plans per source (printed).
+    sources: std::collections::BTreeMap<String, usize>,
 }
 
 /// Checks one problem; returns a description of every broken promise.
-fn run(problem: &Problem, links: &[(String, usize, Solid)], tally: &Mutex<Tally>) {
+fn run(
+    problem: &Problem,
+    links: &[(String, usize, Solid)],
+    tally: &Mutex<Tally>,
+    policy: Option<&PolicySource>,
+) {
     let s = &problem.scene;
     let world = CollisionWorld::from_scene(s).expect("world");
     let settings = PlannerSettings::default();
     let budget = settings.time_limit;
-    let planner = Planner::new(world.chain(), settings).expect("planner");
+    let mut planner = Planner::new(world.chain(), settings).expect("planner");
+    if let Some(p) = policy {
+        planner = planner.with_first_source(Box::new(p.clone()));
+    }
     let result: PlanResult = planner
         .plan(&world, &s.start, &s.goals, s.clearance)
         .expect("plans start");
+    if let (PlanStatus::Solved, Some(source)) = (&result.status, &result.source) {
+        *tally
+            .lock()
+            .unwrap()
+            .sources
+            .entry(source.clone())
+            .or_default() += 1;
+    }
     let mut failures = Vec::new();
     let mut fail = |m: String| failures.push(format!("{}: {m}", problem.name));
     // Solved plans must keep the budget (the planner drops a trajectory finished late); an
@@ -732,6 +751,19 @@ fn run(problem: &Problem, links: &[(String, usize, Solid)], tally: &Mutex<Tally>
 
 #[test]
 fn at_least_99_percent_of_feasible_problems_are_solved_and_every_answer_is_safe_and_right() {
+    acceptance(None);
+}
+
+/// The same problems and promises with the shipped UR10 policy as the planner's first source
+/// after the straight lines (issue 6: "with repair and fallback the planner issue's bar still
+/// holds").
+#[test]
+fn with_the_shipped_policy_the_same_bar_holds() {
+    let policy = PolicySource::load(&repo().join("scenes/policies/ur10")).expect("shipped policy");
+    acceptance(Some(&policy));
+}
+
+fn acceptance(policy: Option<&PolicySource>) {
     let mut jobs: Vec<(Family, u64, Variant)> = Vec::new();
     for family in [Family::TableLow, Family::TableMedium, Family::TableHigh] {
         jobs.extend((0..TABLE_PER_FAMILY).map(|i| (family, i, Variant::Feasible)));
@@ -758,18 +790,19 @@ fn at_least_99_percent_of_feasible_problems_are_solved_and_every_answer_is_safe_
                     break;
                 }
                 if i < shipped.len() {
-                    run(&shipped[i], &links, &tally);
+                    run(&shipped[i], &links, &tally, policy);
                 } else {
                     let (family, index, variant) = jobs[i - shipped.len()];
-                    run(&generated(family, index, variant), &links, &tally);
+                    run(&generated(family, index, variant), &links, &tally, policy);
                 }
             });
         }
     });
     let t = tally.into_inner().unwrap();
     eprintln!(
-        "acceptance: {} feasible, {} solved; narrow {} of {} solved; {} infeasible; {} dense-check distance evaluations; {} unsolved plans ended after the budget; unsolved: {:?}; broken promises: {:?}",
-        t.feasible, t.solved, t.narrow_solved, t.narrow, t.infeasible, t.evaluations, t.late_unsolved, t.unsolved, t.failures
+        "acceptance ({}): {} feasible, {} solved; narrow {} of {} solved; {} infeasible; {} dense-check distance evaluations; {} unsolved plans ended after the budget; solved per source: {:?}; unsolved: {:?}; broken promises: {:?}",
+        if policy.is_some() { "shipped policy" } else { "no policy" },
+        t.feasible, t.solved, t.narrow_solved, t.narrow, t.infeasible, t.evaluations, t.late_unsolved, t.sources, t.unsolved, t.failures
     );
     assert!(
         t.failures.is_empty(),
