@@ -954,23 +954,33 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// The UR10 of `scenes/safety/clear.json`.
+    fn clear_world() -> CollisionWorld {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
+        CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap()
+    }
+
+    /// A random segment within the limits (each joint in [-3, 3] rad at `qa`, moving by up to
+    /// 0.05-1 rad) and a time on it in [0, 0.9).
+    fn random_segment(world: &CollisionWorld, rng: &mut ChaCha8Rng) -> (Vec<f64>, Vec<f64>, f64) {
+        let (lo_q, hi_q) = world.limits();
+        let qa: Vec<f64> = (0..world.dof())
+            .map(|k| rng.random_range(lo_q[k].max(-3.0)..hi_q[k].min(3.0)))
+            .collect();
+        let len = rng.random_range(0.05..1.0);
+        let qb: Vec<f64> = qa.iter().map(|a| a + rng.random_range(-len..len)).collect();
+        let t0 = rng.random_range(0.0..0.9);
+        (qa, qb, t0)
+    }
+
     #[test]
     fn no_hull_vertex_moves_farther_than_the_motion_bound_in_any_frame() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
-        let world =
-            CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap();
+        let world = clear_world();
         let dof = world.dof();
         let mut rng = ChaCha8Rng::seed_from_u64(12);
-        let (lo_q, hi_q) = world.limits();
-        let (lo_q, hi_q) = (lo_q.to_vec(), hi_q.to_vec());
         let mut checked = 0;
         for _ in 0..200 {
-            let qa: Vec<f64> = (0..dof)
-                .map(|k| rng.random_range(lo_q[k].max(-3.0)..hi_q[k].min(3.0)))
-                .collect();
-            let len = rng.random_range(0.05..1.0);
-            let qb: Vec<f64> = qa.iter().map(|a| a + rng.random_range(-len..len)).collect();
-            let t0 = rng.random_range(0.0..0.9);
+            let (qa, qb, t0) = random_segment(&world, &mut rng);
             let at =
                 |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
             // Vertex positions of every body in every chain frame at t0 and the bound there.
@@ -1056,21 +1066,11 @@ mod tests {
         // The near-part bound (module doc): a vertex `p` of the moving body at distance
         // `|p - o|` from the other side's centre `o` moves at most
         // `tau (alpha + beta |p - o|) + gamma tau^2 / 2`, in the frame of the other side.
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
-        let world =
-            CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap();
-        let dof = world.dof();
+        let world = clear_world();
         let mut rng = ChaCha8Rng::seed_from_u64(13);
-        let (lo_q, hi_q) = world.limits();
-        let (lo_q, hi_q) = (lo_q.to_vec(), hi_q.to_vec());
         let mut checked = 0;
         for _ in 0..200 {
-            let qa: Vec<f64> = (0..dof)
-                .map(|k| rng.random_range(lo_q[k].max(-3.0)..hi_q[k].min(3.0)))
-                .collect();
-            let len = rng.random_range(0.05..1.0);
-            let qb: Vec<f64> = qa.iter().map(|a| a + rng.random_range(-len..len)).collect();
-            let t0 = rng.random_range(0.0..0.9);
+            let (qa, qb, t0) = random_segment(&world, &mut rng);
             let at =
                 |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
             let pairs = world.self_pairs().to_vec();
