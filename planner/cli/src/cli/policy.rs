@@ -17,8 +17,9 @@ pub const DEFAULT_POLICY: &str = "scenes/policies/ur10";
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct PolicyArgs {
-    /// Policy checkpoint folder tried first as a path source, or `none`. The default is used
-    /// when it exists (a missing default means: no policy); a folder named explicitly must load.
+    /// Policy checkpoint folder, the first path source after the certified straight lines, or
+    /// `none`. The default is used when it exists (a missing default means: no policy); a
+    /// folder named explicitly must load.
     #[arg(long, default_value = DEFAULT_POLICY)]
     pub policy: String,
     /// Every this many rollout steps the policy source tries the certified straight segment to

@@ -30,7 +30,8 @@ pub struct ServeArgs {
     pub policy: PolicyArgs,
 }
 
-/// Every worker's planner tries the learned policy first (when one is loaded).
+/// Every worker's planner has the learned policy (when one is loaded) as its first source,
+/// tried after the certified straight lines.
 #[derive(Debug)]
 struct PolicyPlanners(Option<PolicySource>);
 
