@@ -970,7 +970,7 @@ impl Planner {
     ///
     /// IK solutions of all goals are ranked by joint distance from the start first and checked
     /// for collision in that order, at most `max_candidates_per_goal` valid ones per goal. The
-    /// straight line to each valid candidate is tried (until `direct`'s deadline) as soon as it
+    /// straight line to each valid candidate is tried (until `line_deadline`) as soon as it
     /// is found, and the first certified one ends the search: the farther solutions are then
     /// never checked. That is the path the optimiser would return first anyway (its first
     /// seeds are these straight lines, in this order); the time spent on the lines is returned
@@ -981,7 +981,7 @@ impl Planner {
         start: &[f64],
         goals: &[Goal],
         margin: f64,
-        direct: (&Context<'_>, Instant),
+        (ctx, line_deadline): (&Context<'_>, Instant),
     ) -> Result<Candidates, PlanError> {
         let chain = world.chain();
         // Every solution of every goal (goal, configuration), and the failures known before any
@@ -1050,23 +1050,20 @@ impl Planner {
                 q,
                 approach: Vec::new(),
             });
-            {
-                let (ctx, deadline) = direct;
-                if Instant::now() < deadline {
-                    let t = Instant::now();
-                    let i = out.candidates.len() - 1;
-                    let path = vec![start.to_vec(), out.candidates[i].q.clone()];
-                    let free = ctx.path_is_certified(&path);
-                    out.line_time += t.elapsed();
-                    if free {
-                        out.direct = Some(FoundPath {
-                            path,
-                            candidate: i,
-                            repaired: false,
-                            certified: true,
-                        });
-                        return Ok(out);
-                    }
+            if Instant::now() < line_deadline {
+                let t = Instant::now();
+                let i = out.candidates.len() - 1;
+                let path = vec![start.to_vec(), out.candidates[i].q.clone()];
+                let free = ctx.path_is_certified(&path);
+                out.line_time += t.elapsed();
+                if free {
+                    out.direct = Some(FoundPath {
+                        path,
+                        candidate: i,
+                        repaired: false,
+                        certified: true,
+                    });
+                    return Ok(out);
                 }
             }
         }
