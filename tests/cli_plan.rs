@@ -29,6 +29,22 @@ fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
+/// `prophet scenes generate --family F --count N --seed S -o DIR`.
+fn generate(dir: &Path, family: &str, count: usize, seed: u64) -> (i32, String) {
+    prophet(&[
+        "scenes",
+        "generate",
+        "--family",
+        family,
+        "--count",
+        &count.to_string(),
+        "--seed",
+        &seed.to_string(),
+        "-o",
+        dir.to_str().unwrap(),
+    ])
+}
+
 /// A scene like the shipped demo with `goals` replaced, written next to the shipped scenes'
 /// robot (the URDF path is relative to the scene file).
 fn scene_with_goals(dir: &Path, goals: &str) -> PathBuf {
@@ -150,18 +166,7 @@ fn plan_and_check_reject_bad_files_with_exit_2() {
 #[test]
 fn scenes_generate_writes_loadable_scenes_that_bench_plans() {
     let dir = temp_dir("generate");
-    let (code, out) = prophet(&[
-        "scenes",
-        "generate",
-        "--family",
-        "table_low",
-        "--count",
-        "2",
-        "--seed",
-        "3",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (code, out) = generate(&dir, "table_low", 2, 3);
     assert_eq!(code, 0, "{out}");
     let v: Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["scenes"].as_array().unwrap().len(), 2);
@@ -199,18 +204,7 @@ fn with_a_policy_plan_says_whether_the_policy_a_fallback_or_a_straight_line_prod
     let dir = temp_dir("policy");
     let policy = repo(CANDIDATE_POLICY);
     // Scenes 0-5 of table_medium seed 777: scene 4 has no certified straight line.
-    let (code, out) = prophet(&[
-        "scenes",
-        "generate",
-        "--family",
-        "table_medium",
-        "--count",
-        "6",
-        "--seed",
-        "777",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (code, out) = generate(&dir, "table_medium", 6, 777);
     assert_eq!(code, 0, "{out}");
     let mut roles = Vec::new();
     for i in 0..6 {
@@ -269,18 +263,7 @@ fn with_a_policy_plan_says_whether_the_policy_a_fallback_or_a_straight_line_prod
 #[test]
 fn bench_reports_each_sources_share_and_latency() {
     let dir = temp_dir("bench-sources");
-    let (code, out) = prophet(&[
-        "scenes",
-        "generate",
-        "--family",
-        "table_medium",
-        "--count",
-        "6",
-        "--seed",
-        "777",
-        "-o",
-        dir.to_str().unwrap(),
-    ]);
+    let (code, out) = generate(&dir, "table_medium", 6, 777);
     assert_eq!(code, 0, "{out}");
     let json = dir.join("bench.json");
     let policy = repo(CANDIDATE_POLICY);
@@ -311,4 +294,37 @@ fn bench_reports_each_sources_share_and_latency() {
         total += n;
     }
     assert_eq!(total, solved);
+}
+
+/// Run from the repository root (as the README's main job is), `prophet plan` loads the shipped
+/// UR10 policy without being told: the report names the policy's part ("not_needed" when a
+/// straight line certified first, never "absent"); with `--policy none` it is "absent".
+#[test]
+fn from_the_repository_root_plan_loads_the_shipped_policy_by_default() {
+    let dir = temp_dir("default-policy");
+    let scene = repo("scenes/ur10/ur10_table_medium_demo.json");
+    let role = |extra: &[&str]| -> String {
+        let traj = dir.join(format!("{}.traj.json", extra.len()));
+        let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
+            .current_dir(repo(""))
+            .args([
+                "plan",
+                scene.to_str().unwrap(),
+                "-o",
+                traj.to_str().unwrap(),
+            ])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
+        t["report"]["policy"].as_str().unwrap().to_string()
+    };
+    assert!(repo("scenes/policies/ur10/policy.safetensors").exists());
+    assert_ne!(role(&[]), "absent");
+    assert_eq!(role(&["--policy", "none"]), "absent");
 }
