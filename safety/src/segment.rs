@@ -96,13 +96,15 @@
 //! valid window shorter than a step may be stepped over, so the reported interval can be larger
 //! than the first unsafe interval, never shorter.
 
-use crate::clearance::{Scratch, Violation, Witness};
+use std::cell::RefCell;
+
+use crate::clearance::{Hit, Scratch, Violation, Witness};
 use crate::collision_model::Body;
 use crate::gjk::WarmStart;
 use crate::narrow;
-use crate::shape::to_point;
+use crate::shape::point_to_vector;
 use crate::world::CollisionWorld;
-use nalgebra::Point3;
+
 use parry3d_f64::math::Vector;
 use prophet_ik::Motion;
 
@@ -206,6 +208,72 @@ struct PairHorizon {
     gap: f64,
     /// The pair's last GJK simplex (the next query's start, `gjk.rs`).
     warm: WarmStart,
+}
+
+/// A pair too close at some sample of the unsafe-interval search, with its two witness points
+/// in the frames of their sides (the body's parry frame; the world for an obstacle): material
+/// points of the two sides, wherever the bodies go.
+#[derive(Debug, Clone, Copy)]
+struct Witnessed {
+    violation: Violation,
+    local_a: Vector,
+    local_b: Vector,
+}
+
+impl Witnessed {
+    /// The violation found at the placed configuration, its witness points made local.
+    fn of(s: &Scratch, v: Violation) -> Self {
+        Witnessed {
+            violation: v,
+            local_a: s.poses[v.body].inverse_transform_point(v.hit.pa),
+            local_b: match v.other_body {
+                Some(j) => s.poses[j].inverse_transform_point(v.hit.pb),
+                None => v.hit.pb,
+            },
+        }
+    }
+
+    /// The pair at the placed configuration (its bodies placed) when its witness points,
+    /// carried there with their sides, are closer than `margin`: the signed distance of two
+    /// sets is at most the distance of any point of one to any point of the other, so the pair
+    /// is closer than `margin` too. The hit's points are the carried ones, its normal their
+    /// direction and its distance `-inf` (a lower bound, `Violation`).
+    fn carried(&self, s: &Scratch, margin: f64) -> Option<Self> {
+        let v = self.violation;
+        let pa = s.poses[v.body].transform_point(self.local_a);
+        let pb = match v.other_body {
+            Some(j) => s.poses[j].transform_point(self.local_b),
+            None => self.local_b,
+        };
+        let d = (pb - pa).length();
+        if !(d < margin) {
+            return None;
+        }
+        let n = if d > 0.0 { (pb - pa) / d } else { Vector::ZERO };
+        Some(Witnessed {
+            violation: Violation {
+                hit: Hit {
+                    dist: f64::NEG_INFINITY,
+                    pa,
+                    pb,
+                    n,
+                },
+                ..v
+            },
+            ..*self
+        })
+    }
+}
+
+/// What the galloping search of [`CollisionWorld::first_valid`] found: the first valid sample,
+/// the (invalid) sample before it, the `t` before which every configuration after the last
+/// queried invalid sample is proven invalid, and the last pair found too close.
+#[derive(Debug, Clone, Copy)]
+struct Gallop {
+    invalid: f64,
+    valid: f64,
+    invalid_before: f64,
+    last: Option<Witnessed>,
 }
 
 /// Largest `tau` with `min(a tau + b tau^2 / 2, a_s tau) <= gap`.
@@ -325,6 +393,41 @@ impl Near {
     }
 }
 
+/// The per-thread buffers of the segment check, reused from call to call (a check allocates
+/// nothing once they have grown): the joint steps, the joints' world axes at the placed
+/// configuration, each body's motion bounds, the candidate pairs.
+#[derive(Debug, Default)]
+struct Buffers {
+    /// `|qb_k - qa_k|` per joint.
+    dq: Vec<f64>,
+    /// Per joint at the placed configuration: its axis direction and a point of it in the world
+    /// (`None` for a prismatic joint).
+    axes: Vec<Option<(Vector, Vector)>>,
+    /// Per body `bi` and frame `lo` (entry `bi * (dof + 1) + lo`): the body's motion bound
+    /// relative to frame `lo` (`lo = 0`: the world). `b`, `b2` and `a_s` depend on the segment
+    /// only ([`CollisionWorld::segment_terms`]); `a` and `a2` on the placed configuration too
+    /// ([`CollisionWorld::body_speed`]).
+    speeds: Vec<Speed>,
+    /// Per body and frame (as `speeds`): the terms of the near-part bound that depend on the
+    /// segment only, `beta`, `gamma` and the prismatic joints' part of `alpha`
+    /// ([`CollisionWorld::near_terms`]).
+    near: Vec<(f64, f64, f64)>,
+    pairs: Vec<PairHorizon>,
+    placed: Vec<bool>,
+}
+
+thread_local! {
+    static BUFFERS: RefCell<Buffers> = RefCell::new(Buffers::default());
+}
+
+const NO_SPEED: Speed = Speed {
+    a: 0.0,
+    b: 0.0,
+    a_s: 0.0,
+    a2: 0.0,
+    b2: 0.0,
+};
+
 impl CollisionWorld {
     /// CERTIFIED: whether no configuration on the straight joint segment `qa -> qb` comes closer
     /// than `margin` (m) to an obstacle or to a checked link (default [`SegmentSettings`]).
@@ -345,100 +448,166 @@ impl CollisionWorld {
     ) -> SegmentCheck {
         assert_eq!(qa.len(), self.dof(), "qa has the wrong length");
         assert_eq!(qb.len(), self.dof(), "qb has the wrong length");
-        self.with_scratch(|s| self.advance(s, qa, qb, margin, settings))
+        self.with_buffers(qa, qb, |s, g| self.advance(s, g, qa, qb, margin, settings))
     }
 
-    /// Per body at the placed configuration: the suffix sums over joints `k >= lo` of the
-    /// terms of `A`, `B`, `A_s` (module doc) into the scratch, `lo` in `0..=dof`: entry `lo` is
-    /// the bound of the body's motion relative to frame `lo` (entry 0: the world).
-    fn body_speeds(&self, s: &mut Scratch, qa: &[f64], qb: &[f64]) {
-        for bi in 0..self.bodies.len() {
-            self.body_speed(s, bi, qa, qb);
-        }
+    /// Runs `f` with the per-thread scratch and segment buffers, the latter holding the terms
+    /// of segment `qa -> qb` that do not depend on the configuration.
+    fn with_buffers<R>(
+        &self,
+        qa: &[f64],
+        qb: &[f64],
+        f: impl FnOnce(&mut Scratch, &mut Buffers) -> R,
+    ) -> R {
+        self.with_scratch(|s| {
+            BUFFERS.with(|g| {
+                let g = &mut *g.borrow_mut();
+                self.segment_terms(g, qa, qb);
+                f(s, g)
+            })
+        })
     }
 
-    /// [`Self::body_speeds`] of body `bi` only (the body must be placed: its capsule is read).
-    fn body_speed(&self, s: &mut Scratch, bi: usize, qa: &[f64], qb: &[f64]) {
+    /// The terms of every body's motion bounds that depend on the segment only (see
+    /// [`Buffers`]): suffix sums over the joints `k >= lo` from the body's frame down, as the
+    /// module doc's `B`, `B2`, `A_s`, and the near part's `beta`, `gamma`.
+    fn segment_terms(&self, g: &mut Buffers, qa: &[f64], qb: &[f64]) {
         let joints = self.chain.joints();
-        let stride = self.dof() + 1;
-        let body = &self.bodies[bi];
-        let c = s.joints[body.frame] * body.sphere_center;
-        let r = body.sphere_radius;
-        // The bounding capsule in the world: its end points and radius, and how far the ends
-        // are from the sphere centre (their reach is the centre's plus that).
-        let (ca, cb) = s.caps[bi];
-        let (ea, eb) = (to_point(ca), to_point(cb));
-        let rc = body.capsule.radius;
-        let h = (ea - c).norm().max((eb - c).norm());
-        let base = bi * stride;
-        let (mut a, mut b, mut a_s, mut a2, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for lo in body.frame..stride {
-            s.speed_a[base + lo] = 0.0;
-            s.speed_b[base + lo] = 0.0;
-            s.speed_static[base + lo] = 0.0;
-            s.speed_a2[base + lo] = 0.0;
-            s.speed_b2[base + lo] = 0.0;
+        let dof = self.dof();
+        let stride = dof + 1;
+        g.dq.clear();
+        g.dq.extend(qa.iter().zip(qb).map(|(a, b)| (b - a).abs()));
+        g.axes.resize(dof, None);
+        g.speeds.clear();
+        g.speeds.resize(self.bodies.len() * stride, NO_SPEED);
+        g.near.clear();
+        g.near.resize(self.bodies.len() * stride, (0.0, 0.0, 0.0));
+        g.placed.resize(self.bodies.len(), false);
+        for (bi, body) in self.bodies.iter().enumerate() {
+            let base = bi * stride;
+            let r = body.sphere_radius;
+            // How far the bounding capsule's ends are from the sphere centre (their reach is
+            // the centre's plus that): both fixed in the body.
+            let h = {
+                let (a, b) = (body.capsule.a, body.capsule.b);
+                let c = body.local.inverse() * body.sphere_center;
+                let c = point_to_vector(&c);
+                (a - c).length().max((b - c).length())
+            };
+            // Suffix sums of |dq_m| L_m (C_k), |dq_m| (L_m + h) (C2_k) and |dq_m| (L_m + r)
+            // (the near part's C'_k) over m > k, from the last joint down.
+            let (mut b, mut a_s, mut b2) = (0.0, 0.0, 0.0);
+            let (mut c_k, mut c2_k, mut cn_k) = (0.0, 0.0, 0.0);
+            let (mut beta, mut gamma, mut alpha_p) = (0.0, 0.0, 0.0);
+            for k in (0..body.frame).rev() {
+                let dqk = g.dq[k];
+                match joints[k].motion {
+                    Motion::Rotation => {
+                        a_s += dqk * (body.reach[k] + r);
+                        b += dqk * c_k;
+                        b2 += dqk * c2_k;
+                        c_k += dqk * body.reach[k];
+                        c2_k += dqk * (body.reach[k] + h);
+                        beta += dqk;
+                        gamma += dqk * cn_k;
+                        cn_k += dqk * (body.reach[k] + r);
+                    }
+                    Motion::Translation => {
+                        a_s += dqk;
+                        c_k += dqk;
+                        c2_k += dqk;
+                        alpha_p += dqk;
+                        cn_k += dqk;
+                    }
+                }
+                g.speeds[base + k] = Speed {
+                    a: 0.0,
+                    b,
+                    a_s,
+                    a2: 0.0,
+                    b2,
+                };
+                g.near[base + k] = (beta, gamma, alpha_p);
+            }
         }
-        // Suffix sums of |dq_m| * L_m (C_k) and |dq_m| * (L_m + h) (C2_k) over m > k, built
-        // from the last joint down.
-        let (mut c_k, mut c2_k) = (0.0, 0.0);
-        for k in (0..body.frame).rev() {
-            let dqk = (qb[k] - qa[k]).abs();
-            match joints[k].motion {
+    }
+
+    /// The joints' world axes at the placed configuration (joint frames in the scratch) into
+    /// the buffers.
+    fn place_axes(&self, s: &Scratch, g: &mut Buffers) {
+        for (k, joint) in self.chain.joints().iter().enumerate() {
+            g.axes[k] = match joint.motion {
                 Motion::Rotation => {
                     let f = &s.joints[k + 1];
-                    let axis = f.rotation * joints[k].axis.into_inner();
+                    let axis = f.rotation * joint.axis.into_inner();
                     let o = f.translation.vector;
-                    let rho = |p: &Point3<f64>| (p.coords - o).cross(&axis).norm();
-                    a += dqk * (rho(&c) + r);
-                    a2 += dqk * (rho(&ea).max(rho(&eb)) + rc);
-                    a_s += dqk * (body.reach[k] + r);
-                    b += dqk * c_k;
-                    b2 += dqk * c2_k;
-                    c_k += dqk * body.reach[k];
-                    c2_k += dqk * (body.reach[k] + h);
+                    Some((
+                        Vector::new(axis.x, axis.y, axis.z),
+                        Vector::new(o.x, o.y, o.z),
+                    ))
                 }
-                Motion::Translation => {
+                Motion::Translation => None,
+            };
+        }
+    }
+
+    /// Per body at the placed configuration (bodies and axes placed): the configuration terms
+    /// `A`, `A2` of the motion bounds (module doc), suffix sums over joints `k >= lo` for every
+    /// `lo` in `0..=dof` (entry `lo`: the bound of the body's motion relative to frame `lo`).
+    #[cfg(test)]
+    fn body_speeds(&self, s: &Scratch, g: &mut Buffers) {
+        for bi in 0..self.bodies.len() {
+            self.body_speed(s, g, bi);
+        }
+    }
+
+    /// [`Self::body_speeds`] of body `bi` only (the body and the axes must be placed: its
+    /// capsule is read).
+    fn body_speed(&self, s: &Scratch, g: &mut Buffers, bi: usize) {
+        let stride = self.dof() + 1;
+        let body = &self.bodies[bi];
+        let c = point_to_vector(&(s.joints[body.frame] * body.sphere_center));
+        let (r, rc) = (body.sphere_radius, body.capsule.radius);
+        // The bounding capsule's end points in the world.
+        let (ea, eb) = s.caps[bi];
+        let speeds = &mut g.speeds[bi * stride..bi * stride + body.frame];
+        let (mut a, mut a2) = (0.0, 0.0);
+        for ((speed, axis), dqk) in speeds.iter_mut().zip(&g.axes).zip(&g.dq).rev() {
+            match axis {
+                Some((axis, o)) => {
+                    let rho2 = |p: Vector| (p - *o).cross(*axis).length_squared();
+                    a += dqk * (rho2(c).sqrt() + r);
+                    // max(sqrt(x), sqrt(y)) = sqrt(max(x, y)): one root.
+                    a2 += dqk * (rho2(ea).max(rho2(eb)).sqrt() + rc);
+                }
+                None => {
                     a += dqk;
                     a2 += dqk;
-                    a_s += dqk;
-                    c_k += dqk;
-                    c2_k += dqk;
                 }
             }
-            s.speed_a[base + k] = a;
-            s.speed_b[base + k] = b;
-            s.speed_static[base + k] = a_s;
-            s.speed_a2[base + k] = a2;
-            s.speed_b2[base + k] = b2;
+            speed.a = a;
+            speed.a2 = a2;
         }
     }
 
     /// The motion bound of body `bi` relative to chain frame `lo` (`lo = 0`: the world).
     #[inline]
-    fn speed(&self, s: &Scratch, bi: usize, lo: usize) -> Speed {
-        let k = bi * (self.dof() + 1) + lo;
-        Speed {
-            a: s.speed_a[k],
-            b: s.speed_b[k],
-            a_s: s.speed_static[k],
-            a2: s.speed_a2[k],
-            b2: s.speed_b2[k],
-        }
+    fn speed(&self, g: &Buffers, bi: usize, lo: usize) -> Speed {
+        g.speeds[bi * (self.dof() + 1) + lo]
     }
 
     /// The motion bound of a checked pair: the body's world-frame bound against an obstacle,
     /// the downstream body relative to the upstream body's frame for a self pair.
     #[inline]
-    fn pair_speed(&self, s: &Scratch, body: usize, other: Option<usize>) -> Speed {
+    fn pair_speed(&self, g: &Buffers, body: usize, other: Option<usize>) -> Speed {
         match other {
-            None => self.speed(s, body, 0),
+            None => self.speed(g, body, 0),
             Some(j) => {
                 let (fi, fj) = (self.bodies[body].frame, self.bodies[j].frame);
                 if fi <= fj {
-                    self.speed(s, j, fi)
+                    self.speed(g, j, fi)
                 } else {
-                    self.speed(s, body, fj)
+                    self.speed(g, body, fj)
                 }
             }
         }
@@ -450,8 +619,7 @@ impl CollisionWorld {
     fn pair_near(
         &self,
         s: &Scratch,
-        qa: &[f64],
-        qb: &[f64],
+        g: &Buffers,
         body: usize,
         obstacle: Option<usize>,
         other: Option<usize>,
@@ -459,14 +627,14 @@ impl CollisionWorld {
         let (centre, h, moving, lo) = match (obstacle, other) {
             (Some(o), _) => {
                 let (c, r) = self.obstacles[o].sphere;
-                (Point3::new(c.x, c.y, c.z), r, body, 0)
+                (c, r, body, 0)
             }
             (None, Some(j)) => {
                 let (fi, fj) = (self.bodies[body].frame, self.bodies[j].frame);
                 let (fixed, moving) = if fi <= fj { (body, j) } else { (j, body) };
                 let b = &self.bodies[fixed];
                 (
-                    s.joints[b.frame] * b.sphere_center,
+                    point_to_vector(&(s.joints[b.frame] * b.sphere_center)),
                     b.sphere_radius,
                     moving,
                     b.frame,
@@ -474,46 +642,30 @@ impl CollisionWorld {
             }
             (None, None) => return None,
         };
-        self.near_terms(s, qa, qb, centre, h, moving, lo)
+        self.near_terms(g, centre, h, moving, lo)
     }
 
     /// The terms of [`Near`] for the points of body `moving` near `centre` (world, at the
-    /// placed configuration), with the motion measured relative to frame `lo`: `alpha` and
-    /// `gamma` alone bound the motion of the material point at `centre` when it is a point of
-    /// `moving` (`R = 0`).
-    #[allow(clippy::too_many_arguments)]
+    /// placed configuration: the axes must be placed), with the motion measured relative to
+    /// frame `lo`: `alpha` and `gamma` alone bound the motion of the material point at `centre`
+    /// when it is a point of `moving` (`R = 0`).
     fn near_terms(
         &self,
-        s: &Scratch,
-        qa: &[f64],
-        qb: &[f64],
-        centre: Point3<f64>,
+        g: &Buffers,
+        centre: Vector,
         h: f64,
         moving: usize,
         lo: usize,
     ) -> Option<Near> {
-        let joints = self.chain.joints();
         let body = &self.bodies[moving];
         if lo >= body.frame {
             return None;
         }
-        let (mut alpha, mut beta, mut gamma, mut c) = (0.0, 0.0, 0.0, 0.0);
-        for k in (lo..body.frame).rev() {
-            let dqk = (qb[k] - qa[k]).abs();
-            match joints[k].motion {
-                Motion::Rotation => {
-                    let f = &s.joints[k + 1];
-                    let axis = f.rotation * joints[k].axis.into_inner();
-                    let rho = (centre.coords - f.translation.vector).cross(&axis).norm();
-                    alpha += dqk * rho;
-                    beta += dqk;
-                    gamma += dqk * c;
-                    c += dqk * (body.reach[k] + body.sphere_radius);
-                }
-                Motion::Translation => {
-                    alpha += dqk;
-                    c += dqk;
-                }
+        let (beta, gamma, mut alpha) = g.near[moving * (self.dof() + 1) + lo];
+        let span = lo..body.frame;
+        for (axis, dqk) in g.axes[span.clone()].iter().zip(&g.dq[span]).rev() {
+            if let Some((axis, o)) = axis {
+                alpha += dqk * (centre - *o).cross(*axis).length();
             }
         }
         Some(Near {
@@ -527,23 +679,24 @@ impl CollisionWorld {
     fn advance(
         &self,
         s: &mut Scratch,
+        g: &mut Buffers,
         qa: &[f64],
         qb: &[f64],
         margin: f64,
         settings: &SegmentSettings,
     ) -> SegmentCheck {
         let tol = settings.tolerance;
-        let mut t = 0.0f64;
-        let mut seen = f64::INFINITY;
-        let mut seen_t = 0.0;
-        let mut seen_w: Option<Witness> = None;
-        self.place_at(s, qa, qb, t);
-        self.body_speeds(s, qa, qb);
+        self.place_at(s, qa, qb, 0.0);
+        self.place_axes(s, g);
+        for bi in 0..self.bodies.len() {
+            self.body_speed(s, g, bi);
+        }
         // Candidate pairs (module doc, "Per-pair horizons"): every self pair, and the obstacles
         // whose AABB gap to a body is below the body's reach over the whole segment.
-        let mut pairs: Vec<PairHorizon> = Vec::new();
+        let mut pairs = std::mem::take(&mut g.pairs);
+        pairs.clear();
         for bi in 0..self.bodies.len() {
-            let whole = self.speed(s, bi, 0).reach(1.0) + margin + tol;
+            let whole = self.speed(g, bi, 0).reach(1.0) + margin + tol;
             self.for_obstacles_near(
                 bi,
                 &s.aabbs[bi],
@@ -578,16 +731,42 @@ impl CollisionWorld {
         }
         // Bodies placed (pose, AABB, motion bound) at the current `t`: only those of the pairs
         // re-evaluated there.
-        let mut placed = vec![true; self.bodies.len()];
+        let mut placed = std::mem::take(&mut g.placed);
+        placed.fill(true);
+        let check = self.advance_pairs(s, g, &mut pairs, &mut placed, qa, qb, margin, settings);
+        g.pairs = pairs;
+        g.placed = placed;
+        check
+    }
+
+    /// The advancement of [`Self::advance`] over its candidate pairs (bodies placed at `t = 0`).
+    #[allow(clippy::too_many_arguments)]
+    fn advance_pairs(
+        &self,
+        s: &mut Scratch,
+        g: &mut Buffers,
+        pairs: &mut [PairHorizon],
+        placed: &mut [bool],
+        qa: &[f64],
+        qb: &[f64],
+        margin: f64,
+        settings: &SegmentSettings,
+    ) -> SegmentCheck {
+        let tol = settings.tolerance;
+        let mut t = 0.0f64;
+        let mut seen = f64::INFINITY;
+        let mut seen_t = 0.0;
+        let mut seen_w: Option<Witness> = None;
         for step in 0..settings.max_steps {
             if step > 0 {
                 for k in 0..qa.len() {
                     s.q[k] = qa[k] + t * (qb[k] - qa[k]);
                 }
                 self.chain.joint_frames_into(&s.q, &mut s.joints);
+                self.place_axes(s, g);
                 placed.fill(false);
             }
-            let mut unsafe_hit: Option<Witness> = None;
+            let mut unsafe_hit: Option<(Witness, Witnessed)> = None;
             let mut next = 1.0f64;
             for p in pairs.iter_mut() {
                 if p.horizon > t {
@@ -597,11 +776,11 @@ impl CollisionWorld {
                 for bi in std::iter::once(p.body).chain(p.other) {
                     if !placed[bi] {
                         self.place_body(bi, s);
-                        self.body_speed(s, bi, qa, qb);
+                        self.body_speed(s, g, bi);
                         placed[bi] = true;
                     }
                 }
-                let speed = self.pair_speed(s, p.body, p.other);
+                let speed = self.pair_speed(g, p.body, p.other);
                 let rest = 1.0 - t;
                 // The larger of the whole-body step and the near-part step (module doc, "Near
                 // part"), the latter computed only when the former ends before the segment.
@@ -612,7 +791,7 @@ impl CollisionWorld {
                     if whole >= rest {
                         return whole;
                     }
-                    near.get_or_insert_with(|| self.pair_near(s, qa, qb, pb, po, pj))
+                    near.get_or_insert_with(|| self.pair_near(s, g, pb, po, pj))
                         .map_or(whole, |n| whole.max(n.step(&speed, margin, gap)))
                 };
                 // The bounding volumes bound the distance from below (`bounds.rs`): when the
@@ -705,8 +884,14 @@ impl CollisionWorld {
                 if gap <= tol {
                     // The witness is the deepest pair at `t`: the pairs not re-evaluated here
                     // are proven at least `margin` apart, so only the others can be deeper.
-                    if unsafe_hit.is_none_or(|w| h.dist < w.distance) {
-                        unsafe_hit = Some(self.witness(p.body, owner, &h));
+                    if unsafe_hit.is_none_or(|(w, _)| h.dist < w.distance) {
+                        let v = Violation {
+                            body: p.body,
+                            other: owner,
+                            other_body: p.other,
+                            hit: h,
+                        };
+                        unsafe_hit = Some((self.witness(p.body, owner, &h), Witnessed::of(s, v)));
                     }
                     continue;
                 }
@@ -714,8 +899,8 @@ impl CollisionWorld {
                 p.horizon = t + step_of(gap);
                 next = next.min(p.horizon);
             }
-            if let Some(w) = unsafe_hit {
-                let t_end = self.unsafe_end(s, qa, qb, t, margin, settings);
+            if let Some((w, v)) = unsafe_hit {
+                let t_end = self.unsafe_end(s, g, qa, qb, t, margin, settings, Some(v));
                 return SegmentCheck::Unsafe {
                     t_start: t,
                     t_end,
@@ -738,7 +923,7 @@ impl CollisionWorld {
         let w = seen_w.unwrap_or_else(Witness::none);
         SegmentCheck::Unsafe {
             t_start: t,
-            t_end: self.unsafe_end(s, qa, qb, t, margin, settings),
+            t_end: self.unsafe_end(s, g, qa, qb, t, margin, settings, None),
             witness: w,
         }
     }
@@ -761,30 +946,39 @@ impl CollisionWorld {
     /// `interval_resolution`, keeping an invalid sample below and a valid one above. A valid
     /// window shorter than a step can be stepped over, and the bisection may end at a later
     /// invalid-to-valid change than the first within its step (the reported interval then
-    /// covers the valid window: larger, never shorter).
+    /// covers the valid window: larger, never shorter). `seed` is a pair too close at `t0`: it
+    /// is tried first at the first sample (see [`Self::violation_at`]).
+    #[allow(clippy::too_many_arguments)]
     fn unsafe_end(
         &self,
         s: &mut Scratch,
+        g: &mut Buffers,
         qa: &[f64],
         qb: &[f64],
         t0: f64,
         margin: f64,
         settings: &SegmentSettings,
+        seed: Option<Witnessed>,
     ) -> f64 {
         let fine = settings.interval_resolution;
         let coarse = (fine * COARSE).min(1.0);
         if coarse <= fine {
             return self
-                .first_valid(s, qa, qb, t0, 1.0, fine, false, margin)
-                .map_or(1.0, |(_, t)| t);
+                .first_valid(s, g, qa, qb, t0, 1.0, fine, false, margin, seed)
+                .map_or(1.0, |g| g.valid);
         }
-        let Some((mut lo, mut hi)) = self.first_valid(s, qa, qb, t0, 1.0, coarse, true, margin)
-        else {
+        let Some(g) = self.first_valid(s, g, qa, qb, t0, 1.0, coarse, true, margin, seed) else {
             return 1.0;
         };
-        let mut prev = None;
+        let (mut lo, mut hi) = (g.invalid, g.valid);
+        let mut prev = g.last;
         while hi - lo > fine {
             let mid = 0.5 * (lo + hi);
+            // Samples before the last invalid one's proven horizon are invalid (`first_valid`).
+            if mid < g.invalid_before {
+                lo = mid;
+                continue;
+            }
             match self.violation_at(s, qa, qb, mid, margin, prev) {
                 Some(v) => {
                     lo = mid;
@@ -798,8 +992,11 @@ impl CollisionWorld {
 
     /// The first checked pair closer than `margin` at `t` of the segment, `None` when the
     /// configuration there is valid. `prev` (a pair that was too close at a nearby sample,
-    /// usually still is) is checked first with only its two bodies placed; every body is
-    /// placed otherwise.
+    /// usually still is) is checked first with only its two bodies placed: its two witness
+    /// points, carried with their bodies to `t`, are points of the two sides, so when they are
+    /// closer than `margin` so is the pair (no narrow phase needed); otherwise the pair's
+    /// narrow phase decides. Every body is placed and every pair checked when `prev` is not
+    /// (or no longer) too close. Which pair is returned does not change whether one is.
     #[allow(clippy::too_many_arguments)]
     fn violation_at(
         &self,
@@ -808,15 +1005,22 @@ impl CollisionWorld {
         qb: &[f64],
         t: f64,
         margin: f64,
-        prev: Option<Violation>,
-    ) -> Option<Violation> {
+        prev: Option<Witnessed>,
+    ) -> Option<Witnessed> {
         for k in 0..qa.len() {
             s.q[k] = qa[k] + t * (qb[k] - qa[k]);
         }
         self.chain.joint_frames_into(&s.q, &mut s.joints);
-        if let Some(v) = prev {
+        if let Some(w) = prev {
+            let v = w.violation;
             for bi in std::iter::once(v.body).chain(v.other_body) {
                 self.place_body(bi, s);
+            }
+            // A non-convex mesh's distance is to its surface, with its own inside test: its
+            // narrow phase decides.
+            let mesh = matches!(v.other, Body::Obstacle(o) if !self.obstacles[o].convex);
+            if let Some(carried) = w.carried(s, margin).filter(|_| !mesh) {
+                return Some(carried);
             }
             let hit = match v.other_body {
                 Some(j) => self.body_body_within(v.body, j, s, margin),
@@ -828,20 +1032,20 @@ impl CollisionWorld {
                 },
             };
             if let Some(hit) = hit {
-                return Some(Violation { hit, ..v });
+                return Some(Witnessed::of(s, Violation { hit, ..v }));
             }
         }
         for bi in 0..self.bodies.len() {
             self.place_body(bi, s);
         }
-        self.first_violation(s, margin)
+        self.first_violation(s, margin).map(|v| Witnessed::of(s, v))
     }
 
     /// The motion bound of a violation's witness point on its moving side (the robot body
     /// against an obstacle, the downstream body of a self pair, relative to the other's frame):
     /// `alpha tau + gamma tau^2 / 2` ([`Self::near_terms`] at the point); `None` when the two
     /// sides do not move relative to each other.
-    fn witness_motion(&self, s: &Scratch, qa: &[f64], qb: &[f64], v: &Violation) -> Option<Near> {
+    fn witness_motion(&self, g: &Buffers, v: &Violation) -> Option<Near> {
         let (point, moving, lo) = match v.other_body {
             None => (v.hit.pa, v.body, 0),
             Some(j) => {
@@ -853,20 +1057,22 @@ impl CollisionWorld {
                 }
             }
         };
-        self.near_terms(s, qa, qb, to_point(point), 0.0, moving, lo)
+        self.near_terms(g, point, 0.0, moving, lo)
     }
 
-    /// The first sample `t` in `(from, to]` where the configuration is valid, with the sample
-    /// before it (`from` for the first), `None` if none is. Samples are `step` apart (the step
-    /// doubles after each sample when `grow`), and `to` is always the last. Samples that the
-    /// motion bound proves invalid are skipped without a query: a pair at signed distance
-    /// `d < margin` at `t` (`d` from above: see below) stays closer than `margin` while its
-    /// reach `D(tau) < margin - d` (signed distances change by at most how far the points
-    /// move), so the result is the same as testing every sample.
+    /// The first sample `t` in `(from, to]` where the configuration is valid (with the sample
+    /// before it, `from` for the first, and what is known of the invalid ones: see [`Gallop`]),
+    /// `None` if none is. Samples are `step` apart (the step doubles after each sample when
+    /// `grow`), and `to` is always the last. Samples that the motion bound proves invalid are
+    /// skipped without a query: a pair at signed distance `d < margin` at `t` (`d` from above:
+    /// see below) stays closer than `margin` while its reach `D(tau) < margin - d` (signed
+    /// distances change by at most how far the points move), so the result is the same as
+    /// testing every sample. `seed` is a pair too close at `from`.
     #[allow(clippy::too_many_arguments)]
     fn first_valid(
         &self,
         s: &mut Scratch,
+        g: &mut Buffers,
         qa: &[f64],
         qb: &[f64],
         from: f64,
@@ -874,12 +1080,13 @@ impl CollisionWorld {
         step: f64,
         grow: bool,
         margin: f64,
-    ) -> Option<(f64, f64)> {
+        seed: Option<Witnessed>,
+    ) -> Option<Gallop> {
         let mut step = step;
         let mut before = from;
         let mut t = from;
         let mut invalid_before = from;
-        let mut prev: Option<Violation> = None;
+        let mut prev = seed;
         while t < to {
             if t > from {
                 before = t;
@@ -891,10 +1098,16 @@ impl CollisionWorld {
             if t < invalid_before {
                 continue;
             }
-            let Some(v) = self.violation_at(s, qa, qb, t, margin, prev) else {
-                return Some((before, t));
+            let Some(w) = self.violation_at(s, qa, qb, t, margin, prev) else {
+                return Some(Gallop {
+                    invalid: before,
+                    valid: t,
+                    invalid_before,
+                    last: prev,
+                });
             };
-            prev = Some(v);
+            prev = Some(w);
+            let v = w.violation;
             // A body inside a non-convex mesh has a negative distance that is not the gap to
             // the surface: no skip.
             let inside_mesh = matches!(v.other, Body::Obstacle(o) if !self.obstacles[o].convex)
@@ -902,10 +1115,11 @@ impl CollisionWorld {
             if inside_mesh || v.hit.dist.is_nan() {
                 continue;
             }
+            self.place_axes(s, g);
             for bi in std::iter::once(v.body).chain(v.other_body) {
-                self.body_speed(s, bi, qa, qb);
+                self.body_speed(s, g, bi);
             }
-            let speed = self.pair_speed(s, v.body, v.other_body);
+            let speed = self.pair_speed(g, v.body, v.other_body);
             // An upper bound of the signed distance keeps the pair closer than the margin: the
             // distance between the two witness points (points of the two bodies) when apart,
             // EPA's depth along the normal when penetrating (EPA's polytope lies inside the
@@ -925,7 +1139,7 @@ impl CollisionWorld {
                 // at most by the motion of the moving side's one (its own motion bound:
                 // `near_terms` at that point with `R = 0`).
                 let point = if along > 0.0 {
-                    self.witness_motion(s, qa, qb, &v)
+                    self.witness_motion(g, &v)
                 } else {
                     None
                 };
@@ -950,7 +1164,7 @@ impl CollisionWorld {
 mod tests {
     use super::*;
     use crate::scene::Scene;
-    use crate::shape::to_isometry;
+    use crate::shape::{to_isometry, to_point};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -985,11 +1199,12 @@ mod tests {
                 |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
             // Vertex positions of every body in every chain frame at t0 and the bound there.
             let (frames0, poses0, speeds): (Vec<_>, Vec<_>, Vec<Vec<Speed>>) =
-                world.with_scratch(|s| {
+                world.with_buffers(&qa, &qb, |s, g| {
                     world.place_bodies(&at(t0), s);
-                    world.body_speeds(s, &qa, &qb);
+                    world.place_axes(s, g);
+                    world.body_speeds(s, g);
                     let speeds = (0..world.bodies.len())
-                        .map(|bi| (0..=dof).map(|lo| world.speed(s, bi, lo)).collect())
+                        .map(|bi| (0..=dof).map(|lo| world.speed(g, bi, lo)).collect())
                         .collect();
                     (s.joints.clone(), s.poses.clone(), speeds)
                 });
@@ -1075,13 +1290,14 @@ mod tests {
                 |t: f64| -> Vec<f64> { qa.iter().zip(&qb).map(|(a, b)| a + t * (b - a)).collect() };
             let pairs = world.self_pairs().to_vec();
             // Per self pair: the near-part terms, the fixed body's centre and frame at t0.
-            let (frames0, poses0, nears) = world.with_scratch(|s| {
+            let (frames0, poses0, nears) = world.with_buffers(&qa, &qb, |s, g| {
                 world.place_bodies(&at(t0), s);
+                world.place_axes(s, g);
                 let nears: Vec<_> = pairs
                     .iter()
                     .map(|&(i, j)| {
                         let (i, j) = (i as usize, j as usize);
-                        world.pair_near(s, &qa, &qb, i, None, Some(j))
+                        world.pair_near(s, g, i, None, Some(j))
                     })
                     .collect();
                 (s.joints.clone(), s.poses.clone(), nears)
@@ -1108,14 +1324,15 @@ mod tests {
                     let (f0, f1) = (frames0[fb.frame].inverse(), frames1[fb.frame].inverse());
                     // The bound of each vertex as a point of its own (`R = 0` at the vertex:
                     // the witness-point bound of the unsafe-interval search).
-                    let own: Vec<Near> = world.with_scratch(|s| {
+                    let own: Vec<Near> = world.with_buffers(&qa, &qb, |s, g| {
                         world.place_bodies(&at(t0), s);
+                        world.place_axes(s, g);
                         poly.points()
                             .iter()
                             .map(|v| {
                                 let w0 = to_isometry(&poses0[moving]) * to_point(*v);
                                 world
-                                    .near_terms(s, &qa, &qb, w0, 0.0, moving, fb.frame)
+                                    .near_terms(g, point_to_vector(&w0), 0.0, moving, fb.frame)
                                     .expect("bodies on different frames")
                             })
                             .collect()
