@@ -94,11 +94,16 @@
 //! `interval_resolution`, doubling; samples that the motion bound proves still too close are
 //! skipped without a query), then bisecting the last step down to `interval_resolution`. A
 //! valid window shorter than a step may be stepped over, so the reported interval can be larger
-//! than the first unsafe interval, never shorter.
+//! than the first unsafe interval, never shorter. A sample is invalid as soon as the last pair
+//! found too close still is: its two witness points, carried with their bodies, are points of
+//! the two sides, so when they are closer than the margin the pair is too (no narrow phase);
+//! otherwise that pair's narrow phase decides. A sample is valid when no pair the advancement
+//! has not proven clear there (a pair's horizon lies beyond the sample, an obstacle out of
+//! reach on the whole segment) is closer than the margin.
 
 use std::cell::RefCell;
 
-use crate::clearance::{Hit, Scratch, Violation, Witness};
+use crate::clearance::{prunable, Hit, Scratch, Violation, Witness};
 use crate::collision_model::Body;
 use crate::gjk::WarmStart;
 use crate::narrow;
@@ -233,18 +238,24 @@ impl Witnessed {
         }
     }
 
-    /// The pair at the placed configuration (its bodies placed) when its witness points,
-    /// carried there with their sides, are closer than `margin`: the signed distance of two
-    /// sets is at most the distance of any point of one to any point of the other, so the pair
-    /// is closer than `margin` too. The hit's points are the carried ones, its normal their
-    /// direction and its distance `-inf` (a lower bound, `Violation`).
-    fn carried(&self, s: &Scratch, margin: f64) -> Option<Self> {
+    /// The witness points carried to the placed configuration (the pair's bodies placed).
+    fn carry(&self, s: &Scratch) -> (Vector, Vector) {
         let v = self.violation;
         let pa = s.poses[v.body].transform_point(self.local_a);
         let pb = match v.other_body {
             Some(j) => s.poses[j].transform_point(self.local_b),
             None => self.local_b,
         };
+        (pa, pb)
+    }
+
+    /// The pair when its witness points, carried to `pa` and `pb` with their sides
+    /// ([`Self::carry`]), are closer than `margin`: the signed distance of two
+    /// sets is at most the distance of any point of one to any point of the other, so the pair
+    /// is closer than `margin` too. The hit's points are the carried ones, its normal their
+    /// direction and its distance `-inf` (a lower bound, `Violation`).
+    fn carried(&self, pa: Vector, pb: Vector, margin: f64) -> Option<Self> {
+        let v = self.violation;
         let d = (pb - pa).length();
         if !(d < margin) {
             return None;
@@ -263,6 +274,15 @@ impl Witnessed {
             ..*self
         })
     }
+}
+
+/// What the advancement proved when it stops on an unsafe pair, for the search of the
+/// interval's end: every candidate pair with the `t` up to which it is proven at least `margin`
+/// apart (the other obstacles are out of reach on the whole segment), and a flag per body for
+/// the bodies placed at the current sample.
+struct Proven<'a> {
+    pairs: &'a [PairHorizon],
+    placed: &'a mut [bool],
 }
 
 /// What the galloping search of [`CollisionWorld::first_valid`] found: the first valid sample,
@@ -900,7 +920,8 @@ impl CollisionWorld {
                 next = next.min(p.horizon);
             }
             if let Some((w, v)) = unsafe_hit {
-                let t_end = self.unsafe_end(s, g, qa, qb, t, margin, settings, Some(v));
+                let proven = &mut Proven { pairs, placed };
+                let t_end = self.unsafe_end(s, g, proven, qa, qb, t, margin, settings, Some(v));
                 return SegmentCheck::Unsafe {
                     t_start: t,
                     t_end,
@@ -923,7 +944,17 @@ impl CollisionWorld {
         let w = seen_w.unwrap_or_else(Witness::none);
         SegmentCheck::Unsafe {
             t_start: t,
-            t_end: self.unsafe_end(s, g, qa, qb, t, margin, settings, None),
+            t_end: self.unsafe_end(
+                s,
+                g,
+                &mut Proven { pairs, placed },
+                qa,
+                qb,
+                t,
+                margin,
+                settings,
+                None,
+            ),
             witness: w,
         }
     }
@@ -953,6 +984,7 @@ impl CollisionWorld {
         &self,
         s: &mut Scratch,
         g: &mut Buffers,
+        proven: &mut Proven<'_>,
         qa: &[f64],
         qb: &[f64],
         t0: f64,
@@ -964,22 +996,23 @@ impl CollisionWorld {
         let coarse = (fine * COARSE).min(1.0);
         if coarse <= fine {
             return self
-                .first_valid(s, g, qa, qb, t0, 1.0, fine, false, margin, seed)
-                .map_or(1.0, |g| g.valid);
+                .first_valid(s, g, proven, qa, qb, t0, 1.0, fine, false, margin, seed)
+                .map_or(1.0, |found| found.valid);
         }
-        let Some(g) = self.first_valid(s, g, qa, qb, t0, 1.0, coarse, true, margin, seed) else {
+        let gallop = self.first_valid(s, g, proven, qa, qb, t0, 1.0, coarse, true, margin, seed);
+        let Some(found) = gallop else {
             return 1.0;
         };
-        let (mut lo, mut hi) = (g.invalid, g.valid);
-        let mut prev = g.last;
+        let (mut lo, mut hi) = (found.invalid, found.valid);
+        let mut prev = found.last;
         while hi - lo > fine {
             let mid = 0.5 * (lo + hi);
             // Samples before the last invalid one's proven horizon are invalid (`first_valid`).
-            if mid < g.invalid_before {
+            if mid < found.invalid_before {
                 lo = mid;
                 continue;
             }
-            match self.violation_at(s, qa, qb, mid, margin, prev) {
+            match self.violation_at(s, proven, qa, qb, mid, margin, prev) {
                 Some(v) => {
                     lo = mid;
                     prev = Some(v);
@@ -1001,6 +1034,7 @@ impl CollisionWorld {
     fn violation_at(
         &self,
         s: &mut Scratch,
+        proven: &mut Proven<'_>,
         qa: &[f64],
         qb: &[f64],
         t: f64,
@@ -1011,34 +1045,71 @@ impl CollisionWorld {
             s.q[k] = qa[k] + t * (qb[k] - qa[k]);
         }
         self.chain.joint_frames_into(&s.q, &mut s.joints);
+        proven.placed.fill(false);
         if let Some(w) = prev {
             let v = w.violation;
             for bi in std::iter::once(v.body).chain(v.other_body) {
                 self.place_body(bi, s);
+                proven.placed[bi] = true;
             }
             // A non-convex mesh's distance is to its surface, with its own inside test: its
             // narrow phase decides.
             let mesh = matches!(v.other, Body::Obstacle(o) if !self.obstacles[o].convex);
-            if let Some(carried) = w.carried(s, margin).filter(|_| !mesh) {
+            let (pa, pb) = w.carry(s);
+            if let Some(carried) = w.carried(pa, pb, margin).filter(|_| !mesh) {
                 return Some(carried);
             }
-            let hit = match v.other_body {
-                Some(j) => self.body_body_within(v.body, j, s, margin),
-                None => match v.other {
-                    Body::Obstacle(o) => {
-                        self.body_obstacle_within(v.body, &s.poses[v.body], o, margin)
-                    }
-                    _ => None,
-                },
-            };
-            if let Some(hit) = hit {
+            if let Some(hit) = self.pair_within(s, v.body, v.other, v.other_body, margin) {
                 return Some(Witnessed::of(s, Violation { hit, ..v }));
             }
         }
-        for bi in 0..self.bodies.len() {
-            self.place_body(bi, s);
+        // The other pairs: only those the advancement has not proven clear at `t`.
+        for p in proven.pairs {
+            if t < p.horizon {
+                continue;
+            }
+            for bi in std::iter::once(p.body).chain(p.other) {
+                if !proven.placed[bi] {
+                    self.place_body(bi, s);
+                    proven.placed[bi] = true;
+                }
+            }
+            let (other, bound) = match (p.obstacle, p.other) {
+                (Some(o), _) => (Body::Obstacle(o), self.obstacle_bound(s, p.body, o)),
+                (None, Some(j)) => (self.bodies[j].owner, self.self_bound(s, p.body, j)),
+                (None, None) => unreachable!("a pair has an obstacle or a second body"),
+            };
+            if prunable(bound, margin) {
+                continue;
+            }
+            if let Some(hit) = self.pair_within(s, p.body, other, p.other, margin) {
+                let v = Violation {
+                    body: p.body,
+                    other,
+                    other_body: p.other,
+                    hit,
+                };
+                return Some(Witnessed::of(s, v));
+            }
         }
-        self.first_violation(s, margin).map(|v| Witnessed::of(s, v))
+        None
+    }
+
+    /// The narrow-phase decision of whether a pair (its bodies placed) is closer than
+    /// `margin` (`body_obstacle_within`, `body_body_within` of `clearance.rs`).
+    fn pair_within(
+        &self,
+        s: &Scratch,
+        body: usize,
+        other: Body,
+        other_body: Option<usize>,
+        margin: f64,
+    ) -> Option<Hit> {
+        match (other_body, other) {
+            (Some(j), _) => self.body_body_within(body, j, s, margin),
+            (None, Body::Obstacle(o)) => self.body_obstacle_within(body, &s.poses[body], o, margin),
+            _ => None,
+        }
     }
 
     /// The motion bound of a violation's witness point on its moving side (the robot body
@@ -1073,6 +1144,7 @@ impl CollisionWorld {
         &self,
         s: &mut Scratch,
         g: &mut Buffers,
+        proven: &mut Proven<'_>,
         qa: &[f64],
         qb: &[f64],
         from: f64,
@@ -1098,7 +1170,7 @@ impl CollisionWorld {
             if t < invalid_before {
                 continue;
             }
-            let Some(w) = self.violation_at(s, qa, qb, t, margin, prev) else {
+            let Some(w) = self.violation_at(s, proven, qa, qb, t, margin, prev) else {
                 return Some(Gallop {
                     invalid: before,
                     valid: t,
