@@ -1,8 +1,9 @@
 //! Fixed-count runs of the benchmarked queries, for instruction counts under callgrind:
 //! `valgrind --tool=callgrind target/release/examples/query_profile clearance30 2000`.
 //! Kinds: clearance30, clearance300, valid30, valid300, segment30 (and segment30safe,
-//! segment30unsafe: only the segments of that outcome). The scenes and configurations are the
-//! ones of `benches/clearance.rs`.
+//! segment30unsafe: only the segments of that outcome); dump30 and dump300 print every query's
+//! numbers instead (to compare two builds). The scenes and configurations are the ones of
+//! `benches/clearance.rs`.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -73,6 +74,47 @@ fn main() {
             for i in 0..n {
                 let (a, b) = &segs[i % segs.len()];
                 acc += black_box(world.segment_is_safe(a, b, 0.01)).is_safe() as u8 as f64;
+            }
+        }
+        // Not a profile: every number the queries give at the configurations (clearance with
+        // witness, validity at several margins, per-link features with and without validity,
+        // the gradient), one per line, to compare two builds' numerics.
+        "dump30" | "dump300" => {
+            use prophet_safety::FeatureWarmStart;
+            let mut feats = Vec::new();
+            let mut warm = FeatureWarmStart::new();
+            // Configurations near collision too: from every valid one, 0.3 rad towards the next.
+            let mut all = qs.clone();
+            for k in 0..qs.len() {
+                let (a, b) = (&qs[k], &qs[(k + 1) % qs.len()]);
+                all.push(a.iter().zip(b).map(|(x, y)| x + 0.3 * (y - x)).collect());
+            }
+            for q in &all {
+                let w = world.clearance(q);
+                println!(
+                    "clearance {:?} {:?} {:.17e} {:?} {:?} {:?}",
+                    w.a, w.b, w.distance, w.point_a, w.point_b, w.normal
+                );
+                let (g, grad) = world.clearance_gradient(q);
+                println!("gradient {:.17e} {grad:?}", g.distance);
+                for m in [0.0, 0.01, 0.05] {
+                    println!("valid {m} {}", world.is_valid(q, m));
+                }
+                world.link_features(q, &mut feats);
+                for f in &feats {
+                    println!(
+                        "feature {:?} {:.17e} {:?} {:?}",
+                        f.body, f.distance, f.direction, f.obstacle
+                    );
+                }
+                let v = world.link_features_and_validity(q, 0.3, 0.01, &mut warm, &mut feats);
+                println!("features_and_validity {v}");
+                for f in &feats {
+                    println!(
+                        "feature_warm {:?} {:.17e} {:?} {:?}",
+                        f.body, f.distance, f.direction, f.obstacle
+                    );
+                }
             }
         }
         other => panic!("unknown kind {other}"),

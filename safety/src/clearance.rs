@@ -19,6 +19,15 @@
 //! `-(gap to the surface)` and the normal pointing from the surface towards the body's interior
 //! point (moving out decreases the depth). An open mesh is a surface: it has no inside.
 //!
+//! # Self pairs
+//! A self pair whose relative pose depends on few joints has a table over those joints
+//! (`collision_model::PairSeeds`): per cell, GJK's converged simplex and the pair's normal at
+//! the cell's centre. GJK starts from the cell's simplex (usually one or two iterations instead
+//! of about seven), and a pair that has to beat a distance found already is first tested with
+//! the support gap along the cell's normal (two support points, a certified lower bound at any
+//! configuration): when that gap reaches the distance to beat, GJK is not run. Neither changes
+//! a result, only the work.
+//!
 //! # Gradient
 //! With the normal `n` pointing from body a's witness point to body b's, the distance
 //! `d = n . (p_b - p_a)` has `dd/dq = n^T (J_b(p_b) - J_a(p_a))` (linear rows of the point
@@ -32,7 +41,7 @@ use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::partitioning::TraversalAction;
 
 use crate::bounds::{closest_on_segment, point_segment, segment_segment, segment_segment_points};
-use crate::collision_model::Body;
+use crate::collision_model::{Body, PairSeeds, SeedCell};
 use crate::gjk::WarmStart;
 use crate::narrow;
 use crate::shape::{point_to_vector, to_point, to_pose, to_vector3};
@@ -88,6 +97,9 @@ pub(crate) struct Scratch {
     pub cands: Vec<(f64, u32, u32, bool)>,
     pub jac_a: Matrix6xX<f64>,
     pub jac_b: Matrix6xX<f64>,
+    /// The configuration the bodies are placed at: [`CollisionWorld::place_bodies`] writes it,
+    /// callers that place bodies themselves (`segment.rs`) keep it up to date. Only the self
+    /// pairs' GJK starting simplices depend on it (their iteration counts, not their results).
     pub q: Vec<f64>,
     pub speed_a: Vec<f64>,
     pub speed_b: Vec<f64>,
@@ -205,6 +217,9 @@ impl CollisionWorld {
 
     /// Forward kinematics of every body: world poses and AABBs into the scratch.
     pub(crate) fn place_bodies(&self, q: &[f64], s: &mut Scratch) {
+        if s.q.len() == q.len() {
+            s.q.copy_from_slice(q);
+        }
         self.chain.joint_frames_into(q, &mut s.joints);
         for i in 0..self.bodies.len() {
             self.place_body(i, s);
@@ -328,7 +343,7 @@ impl CollisionWorld {
 
     /// GJK's first direction for self pair `i`, `j`: between their bounding capsules' axes.
     #[inline]
-    fn self_guess(&self, i: usize, j: usize, s: &Scratch) -> Vector {
+    pub(crate) fn self_guess(&self, i: usize, j: usize, s: &Scratch) -> Vector {
         let ((a1, b1), (a2, b2)) = (s.caps[i], s.caps[j]);
         let (x, y) = segment_segment_points(a1, b1, a2, b2);
         y - x
@@ -357,6 +372,7 @@ impl CollisionWorld {
                     core,
                     margin,
                     guess,
+                    None,
                 )
             }
             None => self
@@ -374,15 +390,69 @@ impl CollisionWorld {
         s: &Scratch,
         margin: f64,
     ) -> Option<Hit> {
-        let guess = self.self_guess(i, j, s);
+        let (a, b) = (&self.bodies[i], &self.bodies[j]);
+        let seed = match self.self_cell(i, j, s) {
+            Some((table, cell)) => {
+                if self.beyond_by_cell_normal(i, j, s, cell, margin) {
+                    return None;
+                }
+                table.simplex(cell)
+            }
+            None => None,
+        };
+        let guess = match seed {
+            Some(_) => Vector::ZERO,
+            None => self.self_guess(i, j, s),
+        };
         narrow::contact_within(
             &s.poses[i],
-            &self.bodies[i].convex,
+            &a.convex,
             &s.poses[j],
-            &self.bodies[j].convex,
+            &b.convex,
             margin,
             guess,
+            seed,
         )
+    }
+
+    /// The table and cell of self pair `i`, `j` at the placed configuration (`s.q`), when the
+    /// pair has a table (`collision_model::PairSeeds`).
+    #[inline]
+    fn self_cell(&self, i: usize, j: usize, s: &Scratch) -> Option<(&PairSeeds, &SeedCell)> {
+        let table = self.seeds.get(i * self.bodies.len() + j)?.as_deref()?;
+        Some((table, table.cell(&s.q)?))
+    }
+
+    /// GJK's starting simplex for self pair `i`, `j` at the placed configuration, from the
+    /// pair's table when it has one.
+    #[inline]
+    pub(crate) fn self_seed(&self, i: usize, j: usize, s: &Scratch) -> Option<WarmStart> {
+        let (table, cell) = self.self_cell(i, j, s)?;
+        table.simplex(cell)
+    }
+
+    /// Whether the support gap of self pair `i`, `j` along its cell's normal proves the pair at
+    /// least `bound` apart (a positive gap only: `prunable`). Two support points instead of a
+    /// GJK run for the pairs whose bounding volumes overlap but whose shapes do not come close.
+    #[inline]
+    fn beyond_by_cell_normal(
+        &self,
+        i: usize,
+        j: usize,
+        s: &Scratch,
+        cell: &SeedCell,
+        bound: f64,
+    ) -> bool {
+        cell.normal().is_some_and(|n| {
+            let gap = narrow::gap_along_local(
+                &s.poses[i],
+                &self.bodies[i].convex,
+                &s.poses[j],
+                &self.bodies[j].convex,
+                n,
+            );
+            prunable(gap, bound)
+        })
     }
 
     /// Signed distance of a self pair, if not beyond `cutoff`.
@@ -392,7 +462,9 @@ impl CollisionWorld {
     }
 
     /// [`Self::body_body`] with GJK's starting direction (world frame) when known and the
-    /// pair's last simplex when kept (see [`Self::body_obstacle_from`]).
+    /// pair's last simplex when kept (see [`Self::body_obstacle_from`]). Without a kept simplex
+    /// GJK starts from the pair's table ([`Self::self_seed`]) when it has one (copied into
+    /// `warm` when given, so that it is kept from then on).
     #[inline]
     pub(crate) fn body_body_from(
         &self,
@@ -404,7 +476,29 @@ impl CollisionWorld {
         warm: Option<&mut WarmStart>,
     ) -> Option<Hit> {
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
-        let guess = guess.unwrap_or_else(|| self.self_guess(i, j, s));
+        let mut local: WarmStart;
+        let warm = match warm {
+            Some(w) if !w.is_empty() => Some(w),
+            Some(w) => {
+                if let Some(seed) = self.self_seed(i, j, s) {
+                    *w = seed;
+                }
+                Some(w)
+            }
+            None => match self.self_seed(i, j, s) {
+                Some(seed) => {
+                    local = seed;
+                    Some(&mut local)
+                }
+                None => None,
+            },
+        };
+        // GJK starts from a kept simplex when there is one: the guess is then not used.
+        let guess = match (guess, &warm) {
+            (Some(g), _) => g,
+            (None, Some(w)) if !w.is_empty() => Vector::ZERO,
+            (None, _) => self.self_guess(i, j, s),
+        };
         narrow::contact(
             &s.poses[i],
             &a.convex,
@@ -480,6 +574,12 @@ impl CollisionWorld {
                 break;
             }
             let (i, j) = (i as usize, j as usize);
+            // The first pair is evaluated anyway (nothing to beat yet).
+            if found.is_some()
+                && matches!(self.self_cell(i, j, s), Some((_, cell)) if self.beyond_by_cell_normal(i, j, s, cell, best))
+            {
+                continue;
+            }
             if let Some(h) = self.body_body(i, j, s, best) {
                 if h.dist < best {
                     best = h.dist;

@@ -22,6 +22,19 @@
 //!
 //! The sampled set is computed once per process and robot and cached in memory, keyed by a hash
 //! of the URDF text, the chain's base and tip and the settings (see [`allowed_link_pairs`]).
+//!
+//! # GJK starting simplices of self pairs
+//! The relative pose of two links depends only on the joints between their frames. For every
+//! checked link pair with at most [`SEED_MAX_JOINTS`] such joints, [`PairSeeds`] holds a grid
+//! over those joints (each joint's range, or one turn for a revolute joint whose range is a turn
+//! or more: the relative pose repeats every turn) and, per cell, GJK's converged simplex at the
+//! cell's centre, as points of the two cores in their own frames. A query starts GJK from its
+//! cell's simplex instead of a guessed direction: at a configuration near the centre the closest
+//! features are usually the same and GJK needs one or two iterations instead of about seven.
+//! Every vertex of such a simplex is a point of the configuration-space obstacle at any pose, so
+//! the start is sound whatever the cell: the certified result (`narrow.rs`) is the same, only the
+//! iteration count changes. The tables are computed once per process and robot (cached like the
+//! allowed set, keyed by the URDF text, the chain's ends and the two bodies' geometry).
 
 use std::collections::hash_map::DefaultHasher;
 use std::collections::{HashMap, HashSet};
@@ -30,14 +43,16 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use nalgebra::{Isometry3, Point3};
 use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Vector;
 use parry3d_f64::query;
 use parry3d_f64::shape::SharedShape;
 use prophet_ik::{Chain, Motion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::bounds::BoundingCapsule;
-use crate::narrow::Convex;
+use crate::bounds::{segment_segment_points, BoundingCapsule};
+use crate::gjk::WarmStart;
+use crate::narrow::{self, Convex};
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
 
 /// What a collision body belongs to.
@@ -280,4 +295,372 @@ pub fn compute_allowed_link_pairs(
         }
     }
     allowed
+}
+
+/// Self pairs whose relative pose depends on at most this many joints get a [`PairSeeds`].
+pub const SEED_MAX_JOINTS: usize = 3;
+
+/// Grid cells per joint of a [`PairSeeds`] over 1, 2, 3 joints (128, 64 x 64, 8^3 cells; powers
+/// of two, see [`SeedAxis`]).
+const SEED_CELLS: [usize; SEED_MAX_JOINTS] = [128, 64, 8];
+
+/// One joint's axis of a [`PairSeeds`] grid: cell `floor((q - start) * inv_width)`, taken
+/// modulo `cells` (a power of two) when `periodic` (one turn of a revolute joint), clamped
+/// otherwise.
+#[derive(Debug, Clone, Copy)]
+struct SeedAxis {
+    start: f64,
+    inv_width: f64,
+    cells: usize,
+    periodic: bool,
+}
+
+impl SeedAxis {
+    /// The cell of joint value `x` (`None` when not finite).
+    #[inline]
+    fn cell(&self, x: f64) -> Option<usize> {
+        let t = (x - self.start) * self.inv_width;
+        if !t.is_finite() {
+            return None;
+        }
+        // floor without a libm call (saturating for huge values, which clamp or wrap anyway).
+        let i = t as i64;
+        let i = i - i64::from(t < i as f64);
+        Some(if self.periodic {
+            (i & (self.cells as i64 - 1)) as usize
+        } else {
+            i.clamp(0, self.cells as i64 - 1) as usize
+        })
+    }
+}
+
+/// One cell of a [`PairSeeds`]: GJK's simplex at the centre (`len` vertices, indices into the
+/// two point lists) and the pair's normal there (from the first body towards the second, in the
+/// first body's shape frame; zero when there was no result).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct SeedCell {
+    a: [u16; 4],
+    b: [u16; 4],
+    normal: [f32; 3],
+    len: u8,
+}
+
+impl SeedCell {
+    /// The unit normal at the cell's centre in the first body's shape frame: the support gap
+    /// along it (rotated to the query's pose) bounds the pair's distance from below at any
+    /// configuration, and nearly meets it near the centre.
+    #[inline]
+    pub fn normal(&self) -> Option<Vector> {
+        let [x, y, z] = self.normal.map(f64::from);
+        Vector::new(x, y, z).try_normalize()
+    }
+}
+
+/// GJK's starting simplices for one self pair, on a grid over the joints its relative pose
+/// depends on (module doc, "GJK starting simplices of self pairs").
+pub(crate) struct PairSeeds {
+    /// The first of the joints `first..first + axes.len()`.
+    first: usize,
+    axes: Vec<SeedAxis>,
+    /// The distinct simplex vertices on each core (its own frame), which cells index.
+    points_a: Vec<Vector>,
+    points_b: Vec<Vector>,
+    /// Row-major over `axes` (the last joint's cell varies fastest); empty simplices where GJK
+    /// did not converge at the centre (cores intersecting there).
+    cells: Vec<SeedCell>,
+}
+
+/// Index of `p` in `points` (appended when new, `None` beyond `u16` indices).
+fn point_index(
+    points: &mut Vec<Vector>,
+    index: &mut HashMap<[u64; 3], u16>,
+    p: Vector,
+) -> Option<u16> {
+    let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+    if let Some(&k) = index.get(&key) {
+        return Some(k);
+    }
+    let k = u16::try_from(points.len()).ok()?;
+    points.push(p);
+    index.insert(key, k);
+    Some(k)
+}
+
+impl std::fmt::Debug for PairSeeds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PairSeeds")
+            .field("first", &self.first)
+            .field("axes", &self.axes)
+            .field("cells", &self.cells.len())
+            .field("points", &(self.points_a.len(), self.points_b.len()))
+            .finish()
+    }
+}
+
+impl PairSeeds {
+    /// The cell of configuration `q` (`None` when `q` is too short or not finite).
+    #[inline]
+    pub fn cell(&self, q: &[f64]) -> Option<&SeedCell> {
+        let mut idx = 0usize;
+        for (k, a) in self.axes.iter().enumerate() {
+            idx = idx * a.cells + a.cell(*q.get(self.first + k)?)?;
+        }
+        self.cells.get(idx)
+    }
+
+    /// The starting simplex of a cell of this table (`None` when it has none).
+    #[inline]
+    pub fn simplex(&self, cell: &SeedCell) -> Option<WarmStart> {
+        (cell.len > 0).then(|| {
+            WarmStart::from_vertices((0..cell.len as usize).map(|k| {
+                (
+                    self.points_a[cell.a[k] as usize],
+                    self.points_b[cell.b[k] as usize],
+                )
+            }))
+        })
+    }
+
+    /// The starting simplex of the cell of configuration `q`.
+    #[cfg(test)]
+    pub fn seed(&self, q: &[f64]) -> Option<WarmStart> {
+        self.simplex(self.cell(q)?)
+    }
+
+    /// The table of link bodies `a` and `b` (in that order: `a`'s core is GJK's first shape),
+    /// `None` when their relative pose depends on no joint or on more than
+    /// [`SEED_MAX_JOINTS`], on a prismatic joint without finite limits, or when the simplices
+    /// have more distinct vertices than `u16` indices reach.
+    fn build(chain: &Chain, a: &RobotBody, b: &RobotBody) -> Option<Self> {
+        let (first, end) = (a.frame.min(b.frame), a.frame.max(b.frame));
+        let n = end - first;
+        if n == 0 || n > SEED_MAX_JOINTS {
+            return None;
+        }
+        let per_axis = SEED_CELLS[n - 1];
+        let turn = std::f64::consts::TAU;
+        let mut axes = Vec::with_capacity(n);
+        for j in &chain.joints()[first..end] {
+            let (lo, hi) = (j.limits.lower, j.limits.upper);
+            let periodic = j.motion == Motion::Rotation && !(hi - lo < turn);
+            let (start, range) = if periodic {
+                (0.0, turn)
+            } else if lo.is_finite() && hi.is_finite() {
+                (lo, hi - lo)
+            } else {
+                return None;
+            };
+            let cells = if range > 0.0 { per_axis } else { 1 };
+            axes.push(SeedAxis {
+                start,
+                inv_width: if range > 0.0 {
+                    cells as f64 / range
+                } else {
+                    0.0
+                },
+                cells,
+                periodic,
+            });
+        }
+        let total: usize = axes.iter().map(|x| x.cells).product();
+        let mut q = vec![0.0; chain.dof()];
+        let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+        let mut cells = Vec::with_capacity(total);
+        let (mut points_a, mut points_b) = (Vec::new(), Vec::new());
+        let (mut index_a, mut index_b) = (HashMap::new(), HashMap::new());
+        // Carried from cell to cell: neighbouring cells' simplices are close.
+        let mut warm = WarmStart::default();
+        for idx in 0..total {
+            let mut rest = idx;
+            for (k, x) in axes.iter().enumerate().rev() {
+                let c = rest % x.cells;
+                rest /= x.cells;
+                q[first + k] = if x.inv_width > 0.0 {
+                    x.start + (c as f64 + 0.5) / x.inv_width
+                } else {
+                    x.start
+                };
+            }
+            chain.joint_frames_into(&q, &mut frames);
+            let pa = to_pose(&(frames[a.frame] * a.local));
+            let pb = to_pose(&(frames[b.frame] * b.local));
+            let ((a1, b1), (a2, b2)) = (a.capsule.placed(&pa), b.capsule.placed(&pb));
+            let (x, y) = segment_segment_points(a1, b1, a2, b2);
+            let hit = narrow::contact(
+                &pa,
+                &a.convex,
+                &pb,
+                &b.convex,
+                f64::INFINITY,
+                y - x,
+                Some(&mut warm),
+            );
+            let mut cell = SeedCell::default();
+            if let Some(h) = hit {
+                let n = pa.rotation.inverse() * h.n;
+                cell.normal = [n.x as f32, n.y as f32, n.z as f32];
+                for (k, (va, vb)) in warm.vertices().enumerate() {
+                    cell.a[k] = point_index(&mut points_a, &mut index_a, va)?;
+                    cell.b[k] = point_index(&mut points_b, &mut index_b, vb)?;
+                    cell.len += 1;
+                }
+            } else {
+                warm = WarmStart::default();
+            }
+            cells.push(cell);
+        }
+        Some(PairSeeds {
+            first,
+            axes,
+            points_a,
+            points_b,
+            cells,
+        })
+    }
+}
+
+/// For every checked self pair `(i, j)` of two link bodies: its [`PairSeeds`] at `i * n + j`
+/// (`n = bodies.len()`), `None` elsewhere. Cached per process (module doc).
+pub(crate) fn self_pair_seeds(
+    chain: &Chain,
+    urdf_text: &str,
+    bodies: &[RobotBody],
+    pairs: &[(u32, u32)],
+) -> Vec<Option<Arc<PairSeeds>>> {
+    type Cache = Mutex<HashMap<u64, Option<Arc<PairSeeds>>>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    let n = bodies.len();
+    let mut out = vec![None; n * n];
+    for &(i, j) in pairs {
+        let (a, b) = (&bodies[i as usize], &bodies[j as usize]);
+        if !matches!((a.owner, b.owner), (Body::Link(_), Body::Link(_))) {
+            continue;
+        }
+        let mut h = DefaultHasher::new();
+        urdf_text.hash(&mut h);
+        chain.base().hash(&mut h);
+        chain.tip().hash(&mut h);
+        for x in [a, b] {
+            x.frame.hash(&mut h);
+            let t = x.local.translation.vector;
+            let r = x.local.rotation.coords;
+            let (lo, hi) = (x.local_aabb.mins, x.local_aabb.maxs);
+            for v in [
+                t.x, t.y, t.z, r.x, r.y, r.z, r.w, lo.x, lo.y, lo.z, hi.x, hi.y, hi.z,
+            ] {
+                v.to_bits().hash(&mut h);
+            }
+        }
+        let key = h.finish();
+        let cached = cache.lock().ok().and_then(|c| c.get(&key).cloned());
+        let seeds = match cached {
+            Some(s) => s,
+            None => {
+                let s = PairSeeds::build(chain, a, b).map(Arc::new);
+                if let Ok(mut c) = cache.lock() {
+                    c.insert(key, s.clone());
+                }
+                s
+            }
+        };
+        out[i as usize * n + j as usize] = seeds;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+    use crate::world::CollisionWorld;
+
+    /// An empty scene of a robot of `scenes/robots`.
+    fn world(urdf: &str, base: &str, tip: &str, dof: usize) -> CollisionWorld {
+        let robots = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/robots");
+        let q = vec![0.0; dof];
+        let json = serde_json::json!({
+            "format": "prophet.scene/1",
+            "name": "seeds",
+            "robot": {"urdf": robots.join(urdf), "base": base, "tip": tip},
+            "start": q,
+            "obstacles": [],
+            "goals": [{"joints": q}]
+        });
+        let path = robots.join("seeds.json");
+        CollisionWorld::from_scene(&Scene::from_str(&json.to_string(), &path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn self_pairs_started_from_their_table_get_the_distance_of_a_cold_start() {
+        let worlds = [
+            (world("ur10/ur10.urdf", "base_link", "tool0", 6), 5),
+            (
+                world("panda/panda.urdf", "panda_link0", "panda_hand_tcp", 7),
+                1,
+            ),
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for (w, min_tables) in &worlds {
+            let tables = w.seeds.iter().flatten().count();
+            assert!(tables >= *min_tables, "{tables} tables");
+            let (lo, hi) = w.limits();
+            let mut seeded = 0;
+            for _ in 0..2000 {
+                // Beyond one turn too, where a periodic axis wraps.
+                let q: Vec<f64> = (0..w.dof())
+                    .map(|k| rng.random_range(lo[k].max(-7.0)..hi[k].min(7.0)))
+                    .collect();
+                w.with_scratch(|s| {
+                    w.place_bodies(&q, s);
+                    for &(i, j) in w.self_pairs() {
+                        let (i, j) = (i as usize, j as usize);
+                        if w.self_seed(i, j, s).is_none() {
+                            continue;
+                        }
+                        seeded += 1;
+                        let (a, b) = (&w.bodies[i], &w.bodies[j]);
+                        let guess = w.self_guess(i, j, s);
+                        let cold = narrow::contact(
+                            &s.poses[i],
+                            &a.convex,
+                            &s.poses[j],
+                            &b.convex,
+                            f64::INFINITY,
+                            guess,
+                            None,
+                        )
+                        .unwrap();
+                        let warm = w.body_body(i, j, s, f64::INFINITY).unwrap();
+                        assert!(
+                            (cold.dist - warm.dist).abs() <= 1e-9,
+                            "{i} {j} at {q:?}: {} vs {}",
+                            cold.dist,
+                            warm.dist
+                        );
+                        let within = w.body_body_within(i, j, s, 0.05).map(|h| h.dist < 0.05);
+                        assert_eq!(within.is_some(), cold.dist < 0.05, "{i} {j} at {q:?}");
+                    }
+                });
+            }
+            assert!(seeded > 2000, "{seeded} seeded pairs");
+        }
+    }
+
+    #[test]
+    fn a_periodic_joint_axis_gives_the_same_cell_one_turn_later() {
+        let w = world("ur10/ur10.urdf", "base_link", "tool0", 6);
+        let seeds = w.seeds.iter().flatten().next().unwrap();
+        assert!(seeds.axes.iter().all(|a| a.periodic));
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for _ in 0..1000 {
+            let q: Vec<f64> = (0..6).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let turned: Vec<f64> = q.iter().map(|x| x + std::f64::consts::TAU).collect();
+            let (a, b) = (seeds.seed(&q), seeds.seed(&turned));
+            assert_eq!(a.is_some(), b.is_some());
+            if let (Some(a), Some(b)) = (a, b) {
+                assert!(a.vertices().eq(b.vertices()));
+            }
+        }
+    }
 }

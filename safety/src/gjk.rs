@@ -89,6 +89,29 @@ pub(crate) struct WarmStart {
 }
 
 impl WarmStart {
+    /// Whether it holds no simplex (GJK then starts from its direction).
+    #[inline]
+    pub(crate) fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The simplex's vertices: (point of A in A's frame, point of B in B's frame).
+    pub(crate) fn vertices(&self) -> impl Iterator<Item = (Vector, Vector)> + '_ {
+        (0..self.len).map(|k| (self.a[k], self.b[k]))
+    }
+
+    /// The simplex of at most four vertices (point of A in A's frame, point of B in B's frame;
+    /// any further ones are left out). Only points of the two cores make a sound start.
+    pub(crate) fn from_vertices(vertices: impl IntoIterator<Item = (Vector, Vector)>) -> Self {
+        let mut w = WarmStart::default();
+        for (a, b) in vertices.into_iter().take(4) {
+            w.a[w.len] = a;
+            w.b[w.len] = b;
+            w.len += 1;
+        }
+        w
+    }
+
     fn store(&mut self, simplex: &[Vert]) {
         for (k, v) in simplex.iter().enumerate() {
             self.a[k] = v.a;

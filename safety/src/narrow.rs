@@ -461,6 +461,23 @@ pub(crate) fn gap_along(pos1: &Pose, a: &Convex, pos2: &Pose, b: &Convex, n: Vec
     n.dot(pos2.transform_point(sb) - pos1.transform_point(sa)) - a.radius - b.radius
 }
 
+/// [`gap_along`] with the direction given in `a`'s frame (`n_local`, unit).
+#[inline]
+pub(crate) fn gap_along_local(
+    pos1: &Pose,
+    a: &Convex,
+    pos2: &Pose,
+    b: &Convex,
+    n_local: Vector,
+) -> f64 {
+    let n = pos1.rotation * n_local;
+    let sa = a.support().local_support_point(n_local);
+    let sb = b
+        .support()
+        .local_support_point(pos2.rotation.inverse() * -n);
+    n.dot(pos2.transform_point(sb) - pos1.transform_point(sa)) - a.radius - b.radius
+}
+
 /// Signed distance of `a` at `pos1` and `b` at `pos2` (world poses), the witness points and the
 /// unit normal from `a` towards `b` (world frame); `None` when proven farther than `cutoff`.
 /// The distance is the certified lower bound of the module doc.
@@ -501,6 +518,9 @@ pub(crate) fn contact(
 /// `margin`: `pa`, `pb` are then points of the two shapes with `(pb - pa) . n = |pb - pa| <
 /// margin` or, for cores closer than the two radii, `(pb - pa) . n < 0` (an upper bound of
 /// the signed distance either way), and `dist` is only a lower bound of the distance.
+///
+/// `seed`: a starting simplex for GJK (see [`contact`]'s `warm`; only read here), which changes
+/// the number of iterations and nothing else.
 pub(crate) fn contact_within(
     pos1: &Pose,
     a: &Convex,
@@ -508,7 +528,9 @@ pub(crate) fn contact_within(
     b: &Convex,
     margin: f64,
     guess: Vector,
+    seed: Option<WarmStart>,
 ) -> Option<Hit> {
+    let mut warm = seed;
     contact_of(
         pos1,
         a.support(),
@@ -519,7 +541,7 @@ pub(crate) fn contact_within(
         margin,
         margin,
         guess,
-        None,
+        warm.as_mut(),
     )
     .filter(|h| h.dist < margin)
 }

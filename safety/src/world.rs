@@ -12,7 +12,8 @@ use parry3d_f64::shape::SharedShape;
 use prophet_ik::Chain;
 
 use crate::collision_model::{
-    allowed_link_pairs, link_bodies, make_body, Body, RobotBody, SelfCollisionSettings,
+    allowed_link_pairs, link_bodies, make_body, self_pair_seeds, Body, PairSeeds, RobotBody,
+    SelfCollisionSettings,
 };
 use crate::narrow::Convex;
 use crate::scene::Scene;
@@ -91,6 +92,9 @@ pub struct CollisionWorld {
     pub(crate) attachment_names: Vec<String>,
     /// Pairs of robot bodies (indices into `bodies`, smaller first) that are checked.
     pub(crate) self_pairs: Vec<(u32, u32)>,
+    /// GJK's starting simplices of self pair `(i, j)` at `i * bodies.len() + j`, for the link
+    /// pairs that have a table (`collision_model.rs`).
+    pub(crate) seeds: Vec<Option<Arc<PairSeeds>>>,
     pub(crate) obstacles: Vec<ObstacleEntry>,
     pub(crate) bvh: Bvh,
     /// (body owner, obstacle name) pairs the scene allows.
@@ -190,6 +194,7 @@ impl CollisionWorld {
                 }
             }
         }
+        let seeds = self_pair_seeds(&chain, &urdf_text, &bodies, &self_pairs);
         let lower = chain.joints().iter().map(|j| j.limits.lower).collect();
         let upper = chain.joints().iter().map(|j| j.limits.upper).collect();
         let mut world = CollisionWorld {
@@ -197,6 +202,7 @@ impl CollisionWorld {
             bodies,
             attachment_names,
             self_pairs,
+            seeds,
             obstacles: Vec::new(),
             bvh: Bvh::new(),
             allowed_with_obstacles,
