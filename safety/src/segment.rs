@@ -103,15 +103,17 @@
 
 use std::cell::RefCell;
 
-use crate::clearance::{prunable, Hit, Scratch, Violation, Witness};
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Vector;
+use parry3d_f64::partitioning::TraversalAction;
+use prophet_ik::Motion;
+
+use crate::clearance::{aabb_gap, prunable, Hit, Scratch, Violation, Witness};
 use crate::collision_model::Body;
 use crate::gjk::WarmStart;
 use crate::narrow;
 use crate::shape::point_to_vector;
 use crate::world::CollisionWorld;
-
-use parry3d_f64::math::Vector;
-use prophet_ik::Motion;
 
 /// A pair whose bounding-volume lower bound alone proves it clear for at least this fraction of
 /// the rest of the segment advances on that bound without a narrow-phase query.
@@ -364,6 +366,17 @@ impl Near {
         tau * (self.alpha + self.beta * r) + 0.5 * self.gamma * tau * tau
     }
 
+    /// The larger of `floor` and [`Near::step`]: the latter is at most `gap / p` (`D_n(tau) >=
+    /// p tau`, `p` below), and is not computed when that is at most `floor`.
+    #[inline]
+    fn step_beyond(&self, far: &Speed, margin: f64, gap: f64, floor: f64) -> f64 {
+        let p = self.alpha + self.beta * (self.h + margin);
+        if !(gap > floor * p) {
+            return floor;
+        }
+        floor.max(self.step(far, margin, gap))
+    }
+
     /// A `tau` with `D_n(tau) <= gap` (`R` as in [`Near::reach`]). With `D(tau) <= a tau + b
     /// tau^2 / 2` (the whole-body bound's sphere form or its capsule form),
     /// `D_n(tau) <= p tau + q tau^2 + c tau^3`. Its root lies below `u`, one Newton step on
@@ -434,6 +447,8 @@ struct Buffers {
     near: Vec<(f64, f64, f64)>,
     pairs: Vec<PairHorizon>,
     placed: Vec<bool>,
+    /// The obstacles within reach of the robot at the start of the segment.
+    obstacles: Vec<u32>,
 }
 
 thread_local! {
@@ -713,31 +728,50 @@ impl CollisionWorld {
         }
         // Candidate pairs (module doc, "Per-pair horizons"): every self pair, and the obstacles
         // whose AABB gap to a body is below the body's reach over the whole segment.
+        let mut near = std::mem::take(&mut g.obstacles);
+        near.clear();
         let mut pairs = std::mem::take(&mut g.pairs);
         pairs.clear();
-        for bi in 0..self.bodies.len() {
-            let whole = self.speed(g, bi, 0).reach(1.0) + margin + tol;
-            self.for_obstacles_near(
-                bi,
-                &s.aabbs[bi],
-                || whole,
-                |o| {
-                    if self.obstacle_bound(s, bi, o) >= whole {
-                        return true;
-                    }
-                    pairs.push(PairHorizon {
-                        body: bi,
-                        obstacle: Some(o),
-                        other: None,
-                        horizon: 0.0,
-                        normal: None,
-                        gap: 0.0,
-                        warm: WarmStart::default(),
-                    });
-                    true
-                },
-            );
+        let whole = |bi: usize| self.speed(g, bi, 0).reach(1.0) + margin + tol;
+        // The obstacles whose AABB meets the box around every body's AABB grown by its reach
+        // (one traversal of the BVH; an obstacle whose AABB gap to a body is below the body's
+        // reach meets that body's grown AABB), in the BVH's order.
+        let (mut lo, mut hi) = (Vector::INFINITY, Vector::NEG_INFINITY);
+        for (bi, aabb) in s.aabbs.iter().enumerate() {
+            let grow = Vector::splat(whole(bi));
+            lo = lo.min(aabb.mins - grow);
+            hi = hi.max(aabb.maxs + grow);
         }
+        let reach = Aabb::new(lo, hi);
+        self.bvh.traverse(|node| {
+            if aabb_gap(&node.aabb(), &reach) > 0.0 {
+                return TraversalAction::Prune;
+            }
+            near.extend(node.leaf_data());
+            TraversalAction::Continue
+        });
+        for bi in 0..self.bodies.len() {
+            let whole = whole(bi);
+            for &o in &near {
+                let obstacle = &self.obstacles[o as usize];
+                if self.excluded[bi].contains(&o)
+                    || prunable(aabb_gap(&obstacle.aabb, &s.aabbs[bi]), whole)
+                    || self.obstacle_bound(s, bi, o as usize) >= whole
+                {
+                    continue;
+                }
+                pairs.push(PairHorizon {
+                    body: bi,
+                    obstacle: Some(o as usize),
+                    other: None,
+                    horizon: 0.0,
+                    normal: None,
+                    gap: 0.0,
+                    warm: WarmStart::default(),
+                });
+            }
+        }
+        g.obstacles = near;
         for &(i, j) in &self.self_pairs {
             pairs.push(PairHorizon {
                 body: i as usize,
@@ -812,7 +846,7 @@ impl CollisionWorld {
                         return whole;
                     }
                     near.get_or_insert_with(|| self.pair_near(s, g, pb, po, pj))
-                        .map_or(whole, |n| whole.max(n.step(&speed, margin, gap)))
+                        .map_or(whole, |n| n.step_beyond(&speed, margin, gap, whole))
                 };
                 // The bounding volumes bound the distance from below (`bounds.rs`): when the
                 // bound keeps the pair clear for the rest of the segment, or for a good part of
