@@ -141,6 +141,21 @@ pub struct EnvConfig {
     /// Which IK configurations of a goal the observation's offset may point at (default
     /// [`GoalChoice::DirectFirst`]).
     pub goal_choice: GoalChoice,
+    /// Which usable goals episodes are drawn from (default [`GoalSet::All`]).
+    pub goal_set: GoalSet,
+}
+
+/// Which of a scene's usable goals [`Env`]'s episodes draw from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalSet {
+    /// Every usable goal.
+    #[default]
+    All,
+    /// Only goals with no certified straight line from the start
+    /// ([`LoadedScene::straight_line`]): the planner tries those lines first and runs the
+    /// policy only on the other goals. Scenes without such a goal are drawn again.
+    WithoutStraightLine,
 }
 
 /// Which of a goal's collision-free IK configurations the observation's joint offset may point
@@ -168,6 +183,7 @@ impl Default for EnvConfig {
             reward: RewardSettings::default(),
             observation: ObservationSettings::default(),
             goal_choice: GoalChoice::DirectFirst,
+            goal_set: GoalSet::All,
         }
     }
 }
@@ -280,6 +296,10 @@ pub struct LoadedScene {
     /// Goals with at least one collision-free IK configuration, with their index in
     /// `scene.goals`.
     pub goals: Vec<(usize, GoalConfigurations)>,
+    /// Per usable goal: whether the straight joint segment from the start to one of its
+    /// configurations is certified at the scene clearance (whatever the goal choice). The
+    /// planner tries exactly these lines first and runs the policy only on the other goals.
+    pub straight_line: Vec<bool>,
 }
 
 impl LoadedScene {
@@ -304,6 +324,7 @@ impl LoadedScene {
             }
         };
         let mut goals = Vec::new();
+        let mut straight_line = Vec::new();
         for (g, goal) in scene.goals.iter().enumerate() {
             let (pose, configurations) = match &goal.target {
                 GoalTarget::Pose(pose) => {
@@ -326,21 +347,21 @@ impl LoadedScene {
                 }
             };
             let mut configurations = configurations;
-            if target == GoalChoice::DirectFirst {
-                let direct: Vec<Vec<f64>> = configurations
-                    .iter()
-                    .filter(|q| {
-                        world
-                            .segment_is_safe(&scene.start, q, scene.clearance)
-                            .is_safe()
-                    })
-                    .cloned()
-                    .collect();
-                if !direct.is_empty() {
-                    configurations = direct;
-                }
+            let direct: Vec<Vec<f64>> = configurations
+                .iter()
+                .filter(|q| {
+                    world
+                        .segment_is_safe(&scene.start, q, scene.clearance)
+                        .is_safe()
+                })
+                .cloned()
+                .collect();
+            let has_line = !direct.is_empty();
+            if target == GoalChoice::DirectFirst && has_line {
+                configurations = direct;
             }
             if !configurations.is_empty() {
+                straight_line.push(has_line);
                 goals.push((
                     g,
                     GoalConfigurations {
@@ -357,6 +378,7 @@ impl LoadedScene {
             scene,
             world,
             goals,
+            straight_line,
         })
     }
 }
@@ -479,6 +501,12 @@ impl Env {
             .expect("the current scene is loaded")
     }
 
+    /// Index of the current goal among the current scene's usable goals
+    /// ([`LoadedScene::goals`]).
+    pub fn goal_index(&self) -> usize {
+        self.goal
+    }
+
     /// Index of the current scene in the configured set.
     pub fn scene_index(&self) -> usize {
         self.current
@@ -522,6 +550,31 @@ impl Env {
         self.goal = goal;
         self.start_episode(&loaded);
         Ok(self.observation.clone())
+    }
+
+    /// Sets `goal` to a random goal of `loaded` with no straight line, drawing other scenes
+    /// while it has none (at most 20 times the scene count, then it panics with the reason).
+    fn draw_without_straight_line(&mut self, mut loaded: Arc<LoadedScene>) -> Arc<LoadedScene> {
+        let n = self.scenes.len();
+        for _ in 0..20 * n {
+            let hard: Vec<usize> = (0..loaded.goals.len())
+                .filter(|&g| !loaded.straight_line[g])
+                .collect();
+            if !hard.is_empty() {
+                self.goal = hard[self.rng.random_range(0..hard.len())];
+                return loaded;
+            }
+            self.current = self.rng.random_range(0..n);
+            self.episodes_on_scene = 1;
+            loaded = match self.load(self.current) {
+                Ok(l) => l,
+                Err(e) => panic!("environment reset: {e}"),
+            };
+        }
+        panic!(
+            "environment reset: no goal without a certified straight line found in {} draws over {n} scenes (goal_set without_straight_line)",
+            20 * n
+        );
     }
 
     fn start_episode(&mut self, loaded: &LoadedScene) {
@@ -594,7 +647,13 @@ impl Environment for Env {
             // return it, so it panics with the reason (`preload` reports it as an error).
             Err(e) => panic!("environment reset: {e}"),
         };
-        self.goal = self.rng.random_range(0..loaded.goals.len());
+        let loaded = match self.config.goal_set {
+            GoalSet::All => {
+                self.goal = self.rng.random_range(0..loaded.goals.len());
+                loaded
+            }
+            GoalSet::WithoutStraightLine => self.draw_without_straight_line(loaded),
+        };
         self.start_episode(&loaded);
         self.observation.clone()
     }

@@ -524,12 +524,24 @@ pub struct GoalSweep {
     pub reached: usize,
     pub collided: usize,
     pub time_limit: usize,
+    /// Of `goals`, those with no certified straight line from the start
+    /// ([`crate::env::LoadedScene::straight_line`]): the only ones the planner runs the policy on.
+    #[serde(default)]
+    pub goals_without_straight_line: usize,
+    /// Of `reached`, those among `goals_without_straight_line`.
+    #[serde(default)]
+    pub reached_without_straight_line: usize,
 }
 
 impl GoalSweep {
     /// Reached without collision, over the feasible goals.
     pub fn success_rate(&self) -> f64 {
         self.reached as f64 / self.goals.max(1) as f64
+    }
+
+    /// Reached without collision, over the feasible goals with no certified straight line.
+    pub fn success_rate_without_straight_line(&self) -> f64 {
+        self.reached_without_straight_line as f64 / self.goals_without_straight_line.max(1) as f64
     }
 }
 
@@ -561,9 +573,14 @@ pub fn evaluate_every_goal(
         }
         for goal in 0..env.scene().goals.len() {
             let obs = env.reset_to(index, goal)?;
+            let hard = !env.scene().straight_line[goal];
             sweep.goals += 1;
+            sweep.goals_without_straight_line += usize::from(hard);
             match run_episode(&mut *env, obs, act).outcome {
-                Outcome::Reached => sweep.reached += 1,
+                Outcome::Reached => {
+                    sweep.reached += 1;
+                    sweep.reached_without_straight_line += usize::from(hard);
+                }
                 Outcome::Collided => sweep.collided += 1,
                 Outcome::Running | Outcome::TimeLimit => sweep.time_limit += 1,
             }

@@ -1,7 +1,7 @@
 //! The arm environment: determinism under a seed, the observation layout, the three ways an
 //! episode ends, the reward it pays, clamping, the complexity levels and the config's checks.
 
-use prophet_policy::env::{Complexity, Env, EnvConfig, GoalChoice, SceneSource};
+use prophet_policy::env::{Complexity, Env, EnvConfig, GoalChoice, GoalSet, SceneSource};
 use prophet_policy::observation::observation_dim;
 use prophet_policy::reward::{CorSettings, RewardInputs, RewardSettings};
 use prophet_policy::{Environment, Outcome};
@@ -475,4 +475,85 @@ fn direct_first_aims_at_configurations_the_straight_line_reaches() {
         narrowed > 0 && kept_all > 0,
         "narrowed {narrowed}, kept all {kept_all}"
     );
+}
+
+/// Whether the straight joint segment from `start` to `q` stays at least `margin` from
+/// everything at 2,000 evenly spaced samples (an independent, sampled look).
+fn line_is_clear_when_sampled(
+    world: &prophet_safety::CollisionWorld,
+    start: &[f64],
+    q: &[f64],
+    margin: f64,
+) -> bool {
+    (0..=2000).all(|k| {
+        let t = k as f64 / 2000.0;
+        let p: Vec<f64> = start.iter().zip(q).map(|(s, g)| s + t * (g - s)).collect();
+        world.clearance(&p).distance >= margin - 1e-9
+    })
+}
+
+#[test]
+fn episodes_of_the_goal_set_without_straight_line_only_draw_goals_no_straight_line_reaches() {
+    let count = 60;
+    let mut all = Env::new(
+        EnvConfig {
+            goal_choice: GoalChoice::Nearest,
+            ..config("table_medium", count, None)
+        },
+        3,
+    )
+    .unwrap();
+    // The flags: a goal marked as having a straight line has one that is clear when sampled.
+    let (mut with_line, mut without_line) = (0, 0);
+    for index in 0..count {
+        all.reset_to(index, 0).unwrap();
+        let loaded = all.scene();
+        assert_eq!(loaded.straight_line.len(), loaded.goals.len());
+        for ((_, goal), &line) in loaded.goals.iter().zip(&loaded.straight_line) {
+            if line {
+                with_line += 1;
+                assert!(goal
+                    .configurations
+                    .iter()
+                    .any(|q| line_is_clear_when_sampled(
+                        &loaded.world,
+                        &loaded.scene.start,
+                        q,
+                        loaded.scene.clearance
+                    )));
+            } else {
+                without_line += 1;
+            }
+        }
+    }
+    assert!(
+        with_line > 0 && without_line > 0,
+        "{with_line} / {without_line}"
+    );
+    // Draws: every episode's goal is one without a straight line, whatever the scene drawn.
+    let mut hard = Env::new(
+        EnvConfig {
+            goal_set: GoalSet::WithoutStraightLine,
+            ..config("table_medium", count, None)
+        },
+        11,
+    )
+    .unwrap();
+    let mut scenes_seen = std::collections::BTreeSet::new();
+    for _ in 0..300 {
+        Environment::reset(&mut hard);
+        let loaded = hard.scene();
+        assert!(!loaded.straight_line[hard.goal_index()]);
+        scenes_seen.insert(hard.scene_index());
+        // The same goal in the environment of every goal: no configuration is reached by a
+        // certified straight segment.
+        all.reset_to(hard.scene_index(), hard.goal_index()).unwrap();
+        let start = &all.scene().scene.start;
+        assert!(all.goal().configurations.iter().all(|q| !all
+            .scene()
+            .world
+            .segment_is_safe(start, q, all.scene().scene.clearance)
+            .is_safe()));
+    }
+    assert!(scenes_seen.len() > 1, "draws cover several scenes");
 }

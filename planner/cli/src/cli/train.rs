@@ -85,6 +85,12 @@ pub struct TrainArgs {
     /// Generated training scenes of the family (`--scenes FAMILY` only).
     #[arg(long, default_value_t = 100)]
     pub training_scenes: usize,
+    /// Which goals the training and evaluation episodes draw from: `all`, or
+    /// `without-straight-line` (only goals with no certified straight line from the start,
+    /// the only ones the planner runs the policy on; evaluated on 10 times as many held-out
+    /// scenes, since few goals qualify). The sweep reports both.
+    #[arg(long, default_value = "all", value_parser = ["all", "without-straight-line"])]
+    pub goals: String,
     /// The policy-alone sweep: the deployed actor (backend-free inference, no repair, no
     /// fallback) from the start to every feasible goal of this many generated scenes of the
     /// `--scenes` family (a seed of their own), after training; 0: none.
@@ -126,7 +132,7 @@ pub use with_libtorch::run;
 /// The training and evaluation environments of `--scenes`.
 #[cfg(feature = "train")]
 mod arm {
-    use prophet_policy::env::{Env, EnvConfig, SceneSource};
+    use prophet_policy::env::{Env, EnvConfig, GoalSet, SceneSource};
     use prophet_policy::reward::RewardSettings;
     use prophet_policy::Environment;
     use prophet_safety::generate::Family;
@@ -155,7 +161,16 @@ mod arm {
             seed: u64,
             training_scenes: usize,
             reward: RewardSettings,
+            goals: &str,
         ) -> Result<ArmEnvironments, CliError> {
+            let goal_set = match goals {
+                "without-straight-line" => GoalSet::WithoutStraightLine,
+                _ => GoalSet::All,
+            };
+            let evaluation_scenes = match goal_set {
+                GoalSet::All => EVALUATION_SCENES,
+                _ => 10 * EVALUATION_SCENES,
+            };
             if training_scenes == 0 {
                 return Err(CliError::bad_input(
                     "bad_training_scenes",
@@ -176,7 +191,7 @@ mod arm {
                     };
                     (
                         generated(seed, training_scenes),
-                        generated(seed.wrapping_add(HELD_OUT_SEED_OFFSET), EVALUATION_SCENES),
+                        generated(seed.wrapping_add(HELD_OUT_SEED_OFFSET), evaluation_scenes),
                     )
                 }
                 None => {
@@ -190,11 +205,13 @@ mod arm {
                 training: EnvConfig {
                     scenes: training,
                     reward,
+                    goal_set,
                     ..EnvConfig::default()
                 },
                 evaluation: EnvConfig {
                     scenes: evaluation,
                     reward,
+                    goal_set,
                     ..EnvConfig::default()
                 },
                 seed,
@@ -405,6 +422,9 @@ mod with_libtorch {
             "collided": result.collided,
             "time_limit": result.time_limit,
             "success_rate": result.success_rate(),
+            "goals_without_straight_line": result.goals_without_straight_line,
+            "reached_without_straight_line": result.reached_without_straight_line,
+            "success_rate_without_straight_line": result.success_rate_without_straight_line(),
             "seconds": round3(started.elapsed()),
         }))
     }
@@ -460,6 +480,7 @@ mod with_libtorch {
             args.seed,
             args.training_scenes,
             reward,
+            &args.goals,
         )?;
         let mut env = arm.training()?;
         let (obs_dim, action_dim) = (env.observation_dim(), env.action_dim());
