@@ -429,18 +429,27 @@ impl Near {
 /// The per-thread buffers of the segment check, reused from call to call (a check allocates
 /// nothing once they have grown): the joint steps, the joints' world axes at the placed
 /// configuration, each body's motion bounds, the candidate pairs.
+///
+/// The configuration terms are computed when first asked for at a placement (a new set of
+/// joint frames, numbered by `stamp`): an entry is current when its stamp is `stamp`.
 #[derive(Debug, Default)]
 struct Buffers {
     /// `|qb_k - qa_k|` per joint.
     dq: Vec<f64>,
-    /// Per joint at the placed configuration: its axis direction and a point of it in the world
-    /// (`None` for a prismatic joint).
+    /// The current placement's number ([`CollisionWorld::new_placement`]).
+    stamp: u64,
+    /// Per joint at the placement `axes_stamp[k]`: its axis direction and a point of it in the
+    /// world (`None` for a prismatic joint).
     axes: Vec<Option<(Vector, Vector)>>,
+    axes_stamp: Vec<u64>,
     /// Per body `bi` and frame `lo` (entry `bi * (dof + 1) + lo`): the body's motion bound
     /// relative to frame `lo` (`lo = 0`: the world). `b`, `b2` and `a_s` depend on the segment
-    /// only ([`CollisionWorld::segment_terms`]); `a` and `a2` on the placed configuration too
-    /// ([`CollisionWorld::body_speed`]).
+    /// only ([`CollisionWorld::segment_terms`]); `a` and `a2` on the placement too
+    /// ([`CollisionWorld::body_speed`]): current at placement `speed_stamp[bi]` for every
+    /// `lo >= speed_lo[bi]`.
     speeds: Vec<Speed>,
+    speed_stamp: Vec<u64>,
+    speed_lo: Vec<usize>,
     /// Per body and frame (as `speeds`): the terms of the near-part bound that depend on the
     /// segment only, `beta`, `gamma` and the prismatic joints' part of `alpha`
     /// ([`CollisionWorld::near_terms`]).
@@ -513,6 +522,9 @@ impl CollisionWorld {
         g.dq.clear();
         g.dq.extend(qa.iter().zip(qb).map(|(a, b)| (b - a).abs()));
         g.axes.resize(dof, None);
+        g.axes_stamp.resize(dof, 0);
+        g.speed_stamp.resize(self.bodies.len(), 0);
+        g.speed_lo.resize(self.bodies.len(), 0);
         g.speeds.clear();
         g.speeds.resize(self.bodies.len() * stride, NO_SPEED);
         g.near.clear();
@@ -567,10 +579,18 @@ impl CollisionWorld {
         }
     }
 
-    /// The joints' world axes at the placed configuration (joint frames in the scratch) into
-    /// the buffers.
-    fn place_axes(&self, s: &Scratch, g: &mut Buffers) {
-        for (k, joint) in self.chain.joints().iter().enumerate() {
+    /// Starts a new placement: the joint frames in the scratch have changed, so every
+    /// configuration term in the buffers is out of date.
+    fn new_placement(&self, g: &mut Buffers) {
+        g.stamp += 1;
+    }
+
+    /// Joint `k`'s world axis at the placement (joint frames in the scratch): its direction
+    /// and a point of it, `None` for a prismatic joint.
+    #[inline]
+    fn axis(&self, s: &Scratch, g: &mut Buffers, k: usize) -> Option<(Vector, Vector)> {
+        if g.axes_stamp[k] != g.stamp {
+            let joint = &self.chain.joints()[k];
             g.axes[k] = match joint.motion {
                 Motion::Rotation => {
                     let f = &s.joints[k + 1];
@@ -583,34 +603,54 @@ impl CollisionWorld {
                 }
                 Motion::Translation => None,
             };
+            g.axes_stamp[k] = g.stamp;
         }
+        g.axes[k]
     }
 
-    /// Per body at the placed configuration (bodies and axes placed): the configuration terms
-    /// `A`, `A2` of the motion bounds (module doc), suffix sums over joints `k >= lo` for every
-    /// `lo` in `0..=dof` (entry `lo`: the bound of the body's motion relative to frame `lo`).
+    /// Per body at the placement (bodies placed): the configuration terms `A`, `A2` of the
+    /// motion bounds (module doc) for every `lo` in `0..=dof` (entry `lo`: the bound of the
+    /// body's motion relative to frame `lo`).
     #[cfg(test)]
     fn body_speeds(&self, s: &Scratch, g: &mut Buffers) {
         for bi in 0..self.bodies.len() {
-            self.body_speed(s, g, bi);
+            self.body_speed(s, g, bi, 0);
         }
     }
 
-    /// [`Self::body_speeds`] of body `bi` only (the body and the axes must be placed: its
-    /// capsule is read).
-    fn body_speed(&self, s: &Scratch, g: &mut Buffers, bi: usize) {
-        let stride = self.dof() + 1;
+    /// The configuration terms `A`, `A2` of body `bi`'s motion bounds relative to every frame
+    /// from `lo` up, at the placement (the body must be placed: its capsule is read). They are
+    /// suffix sums over the joints `k >= lo` from the body's frame down: the sums already
+    /// current at this placement are continued, not recomputed, and the axes of the joints
+    /// below `lo` are not needed.
+    fn body_speed(&self, s: &Scratch, g: &mut Buffers, bi: usize, lo: usize) {
         let body = &self.bodies[bi];
+        if lo >= body.frame {
+            // No joint between: the entries are zero.
+            return;
+        }
+        let base = bi * (self.dof() + 1);
+        let top = if g.speed_stamp[bi] == g.stamp {
+            g.speed_lo[bi]
+        } else {
+            body.frame
+        };
+        if top <= lo {
+            return;
+        }
+        let (mut a, mut a2) = match g.speeds.get(base + top) {
+            Some(e) if top < body.frame => (e.a, e.a2),
+            _ => (0.0, 0.0),
+        };
         let c = point_to_vector(&(s.joints[body.frame] * body.sphere_center));
         let (r, rc) = (body.sphere_radius, body.capsule.radius);
         // The bounding capsule's end points in the world.
         let (ea, eb) = s.caps[bi];
-        let speeds = &mut g.speeds[bi * stride..bi * stride + body.frame];
-        let (mut a, mut a2) = (0.0, 0.0);
-        for ((speed, axis), dqk) in speeds.iter_mut().zip(&g.axes).zip(&g.dq).rev() {
-            match axis {
+        for k in (lo..top).rev() {
+            let dqk = g.dq[k];
+            match self.axis(s, g, k) {
                 Some((axis, o)) => {
-                    let rho2 = |p: Vector| (p - *o).cross(*axis).length_squared();
+                    let rho2 = |p: Vector| (p - o).cross(axis).length_squared();
                     a += dqk * (rho2(c).sqrt() + r);
                     // max(sqrt(x), sqrt(y)) = sqrt(max(x, y)): one root.
                     a2 += dqk * (rho2(ea).max(rho2(eb)).sqrt() + rc);
@@ -620,32 +660,48 @@ impl CollisionWorld {
                     a2 += dqk;
                 }
             }
-            speed.a = a;
-            speed.a2 = a2;
+            let e = &mut g.speeds[base + k];
+            e.a = a;
+            e.a2 = a2;
         }
+        g.speed_stamp[bi] = g.stamp;
+        g.speed_lo[bi] = lo;
     }
 
-    /// The motion bound of body `bi` relative to chain frame `lo` (`lo = 0`: the world).
+    /// The motion bound of body `bi` relative to chain frame `lo` (`lo = 0`: the world), as
+    /// last computed ([`Self::body_speed`]).
     #[inline]
     fn speed(&self, g: &Buffers, bi: usize, lo: usize) -> Speed {
         g.speeds[bi * (self.dof() + 1) + lo]
     }
 
-    /// The motion bound of a checked pair: the body's world-frame bound against an obstacle,
-    /// the downstream body relative to the upstream body's frame for a self pair.
+    /// The moving body of a checked pair and the frame its motion is measured in: the body
+    /// and the world against an obstacle, the downstream body and the upstream body's frame
+    /// for a self pair.
     #[inline]
-    fn pair_speed(&self, g: &Buffers, body: usize, other: Option<usize>) -> Speed {
+    fn moving_side(&self, body: usize, other: Option<usize>) -> (usize, usize) {
         match other {
-            None => self.speed(g, body, 0),
+            None => (body, 0),
             Some(j) => {
                 let (fi, fj) = (self.bodies[body].frame, self.bodies[j].frame);
                 if fi <= fj {
-                    self.speed(g, j, fi)
+                    (j, fi)
                 } else {
-                    self.speed(g, body, fj)
+                    (body, fj)
                 }
             }
         }
+    }
+
+    /// The motion bound of a checked pair at the placement (its bodies placed): the body's
+    /// world-frame bound against an obstacle, the downstream body's bound relative to the
+    /// upstream body's frame for a self pair. The axes of the joints between the two sides are
+    /// then current ([`Self::near_terms`] reads them).
+    #[inline]
+    fn pair_speed(&self, s: &Scratch, g: &mut Buffers, body: usize, other: Option<usize>) -> Speed {
+        let (moving, lo) = self.moving_side(body, other);
+        self.body_speed(s, g, moving, lo);
+        self.speed(g, moving, lo)
     }
 
     /// The near-part bound of a pair at the placed configuration (module doc, "Near part"):
@@ -698,6 +754,10 @@ impl CollisionWorld {
         }
         let (beta, gamma, mut alpha) = g.near[moving * (self.dof() + 1) + lo];
         let span = lo..body.frame;
+        debug_assert!(
+            g.axes_stamp[span.clone()].iter().all(|&k| k == g.stamp),
+            "the axes are placed"
+        );
         for (axis, dqk) in g.axes[span.clone()].iter().zip(&g.dq[span]).rev() {
             if let Some((axis, o)) = axis {
                 alpha += dqk * (centre - *o).cross(*axis).length();
@@ -722,9 +782,9 @@ impl CollisionWorld {
     ) -> SegmentCheck {
         let tol = settings.tolerance;
         self.place_at(s, qa, qb, 0.0);
-        self.place_axes(s, g);
+        self.new_placement(g);
         for bi in 0..self.bodies.len() {
-            self.body_speed(s, g, bi);
+            self.body_speed(s, g, bi, 0);
         }
         // Candidate pairs (module doc, "Per-pair horizons"): every self pair, and the obstacles
         // whose AABB gap to a body is below the body's reach over the whole segment.
@@ -817,7 +877,7 @@ impl CollisionWorld {
                     s.q[k] = qa[k] + t * (qb[k] - qa[k]);
                 }
                 self.chain.joint_frames_into(&s.q, &mut s.joints);
-                self.place_axes(s, g);
+                self.new_placement(g);
                 placed.fill(false);
             }
             let mut unsafe_hit: Option<(Witness, Witnessed)> = None;
@@ -830,11 +890,10 @@ impl CollisionWorld {
                 for bi in std::iter::once(p.body).chain(p.other) {
                     if !placed[bi] {
                         self.place_body(bi, s);
-                        self.body_speed(s, g, bi);
                         placed[bi] = true;
                     }
                 }
-                let speed = self.pair_speed(g, p.body, p.other);
+                let speed = self.pair_speed(s, g, p.body, p.other);
                 let rest = 1.0 - t;
                 // The larger of the whole-body step and the near-part step (module doc, "Near
                 // part"), the latter computed only when the former ends before the segment.
@@ -1221,11 +1280,9 @@ impl CollisionWorld {
             if inside_mesh || v.hit.dist.is_nan() {
                 continue;
             }
-            self.place_axes(s, g);
-            for bi in std::iter::once(v.body).chain(v.other_body) {
-                self.body_speed(s, g, bi);
-            }
-            let speed = self.pair_speed(g, v.body, v.other_body);
+            // The sample's joint frames are new (`violation_at`).
+            self.new_placement(g);
+            let speed = self.pair_speed(s, g, v.body, v.other_body);
             // An upper bound of the signed distance keeps the pair closer than the margin: the
             // distance between the two witness points (points of the two bodies) when apart,
             // EPA's depth along the normal when penetrating (EPA's polytope lies inside the
@@ -1307,7 +1364,7 @@ mod tests {
             let (frames0, poses0, speeds): (Vec<_>, Vec<_>, Vec<Vec<Speed>>) =
                 world.with_buffers(&qa, &qb, |s, g| {
                     world.place_bodies(&at(t0), s);
-                    world.place_axes(s, g);
+                    world.new_placement(g);
                     world.body_speeds(s, g);
                     let speeds = (0..world.bodies.len())
                         .map(|bi| (0..=dof).map(|lo| world.speed(g, bi, lo)).collect())
@@ -1342,6 +1399,48 @@ mod tests {
             }
         }
         assert!(checked > 100_000, "{checked}");
+    }
+
+    #[test]
+    fn motion_bounds_continued_from_a_higher_frame_equal_the_bounds_computed_at_once() {
+        // `body_speed` computes the configuration terms lazily, from the body's frame down to
+        // the lowest frame asked for at a placement; a later request for a lower frame
+        // continues the sums. The result must not depend on the order of the requests.
+        let world = clear_world();
+        let dof = world.dof();
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let mut compared = 0;
+        for _ in 0..50 {
+            let (qa, qb, t0) = random_segment(&world, &mut rng);
+            let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + t0 * (b - a)).collect();
+            world.with_buffers(&qa, &qb, |s, g| {
+                world.place_bodies(&q, s);
+                for bi in 0..world.bodies.len() {
+                    let frame = world.bodies[bi].frame.min(dof);
+                    for high in 0..=frame {
+                        for low in 0..=high {
+                            world.new_placement(g);
+                            world.body_speed(s, g, bi, high);
+                            world.body_speed(s, g, bi, low);
+                            let continued: Vec<_> =
+                                (low..=dof).map(|lo| world.speed(g, bi, lo)).collect();
+                            world.new_placement(g);
+                            world.body_speed(s, g, bi, low);
+                            for (lo, c) in (low..=dof).zip(&continued) {
+                                let once = world.speed(g, bi, lo);
+                                assert_eq!(
+                                    (c.a, c.a2, c.b, c.b2, c.a_s),
+                                    (once.a, once.a2, once.b, once.b2, once.a_s),
+                                    "body {bi} from {high} to {low}, frame {lo}"
+                                );
+                                compared += 1;
+                            }
+                        }
+                    }
+                }
+            });
+        }
+        assert!(compared > 1_000, "{compared}");
     }
 
     #[test]
@@ -1398,7 +1497,8 @@ mod tests {
             // Per self pair: the near-part terms, the fixed body's centre and frame at t0.
             let (frames0, poses0, nears) = world.with_buffers(&qa, &qb, |s, g| {
                 world.place_bodies(&at(t0), s);
-                world.place_axes(s, g);
+                world.new_placement(g);
+                world.body_speeds(s, g);
                 let nears: Vec<_> = pairs
                     .iter()
                     .map(|&(i, j)| {
@@ -1432,7 +1532,8 @@ mod tests {
                     // the witness-point bound of the unsafe-interval search).
                     let own: Vec<Near> = world.with_buffers(&qa, &qb, |s, g| {
                         world.place_bodies(&at(t0), s);
-                        world.place_axes(s, g);
+                        world.new_placement(g);
+                        world.body_speeds(s, g);
                         poly.points()
                             .iter()
                             .map(|v| {
