@@ -37,7 +37,7 @@ use std::cell::RefCell;
 
 use nalgebra::{Isometry3, Matrix6xX, Point3, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::math::{Mat3, Pose, Vector};
 use parry3d_f64::partitioning::TraversalAction;
 
 use crate::bounds::{closest_on_segment, point_segment, segment_segment, segment_segment_points};
@@ -93,7 +93,8 @@ pub(crate) struct Scratch {
     pub aabbs: Vec<Aabb>,
     /// Each body's bounding-capsule segment in the world.
     pub caps: Vec<(Vector, Vector)>,
-    /// Candidate pairs of `closest`: (lower bound, body, obstacle or second body, is_self).
+    /// Candidate pairs of `closest`: (lower bound, body, obstacle or second body, flag; for
+    /// `closest`'s self pairs: whether the bound is the full `self_bound`).
     pub cands: Vec<(f64, u32, u32, bool)>,
     pub jac_a: Matrix6xX<f64>,
     pub jac_b: Matrix6xX<f64>,
@@ -181,8 +182,21 @@ pub(crate) fn prunable(gap: f64, bound: f64) -> bool {
 /// Gap between two AABBs (0 when they overlap): a lower bound on the distance of their contents.
 #[inline]
 pub(crate) fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
+    aabb_gap_squared(a, b).sqrt()
+}
+
+/// The square of [`aabb_gap`].
+#[inline]
+pub(crate) fn aabb_gap_squared(a: &Aabb, b: &Aabb) -> f64 {
     let d = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
-    d.length()
+    d.length_squared()
+}
+
+/// [`prunable`] of the gap whose square is `gap_squared`, without its square root: the squared
+/// test is widened by a few rounding units, so it prunes only where [`prunable`] would.
+#[inline]
+pub(crate) fn prunable_squared(gap_squared: f64, bound: f64) -> bool {
+    gap_squared > 0.0 && (bound <= 0.0 || gap_squared >= bound * bound * (1.0 + 8.0 * f64::EPSILON))
 }
 
 impl CollisionWorld {
@@ -231,8 +245,14 @@ impl CollisionWorld {
     pub(crate) fn place_body(&self, i: usize, s: &mut Scratch) {
         let b = &self.bodies[i];
         let pose = to_pose(&(s.joints[b.frame] * b.local));
-        s.aabbs[i] = b.local_aabb.transform_by(&pose);
-        s.caps[i] = b.capsule.placed(&pose);
+        // One rotation matrix for the AABB and the capsule (what `Aabb::transform_by` and
+        // `BoundingCapsule::placed` compute from the quaternion).
+        let m = Mat3::from_quat(pose.rotation);
+        let t = pose.translation;
+        let (c, h) = (b.local_aabb.center(), b.local_aabb.half_extents());
+        let (c, h) = (m * c + t, m.abs() * h);
+        s.aabbs[i] = Aabb::new(c - h, c + h);
+        s.caps[i] = (m * b.capsule.a + t, m * b.capsule.b + t);
         s.poses[i] = pose;
     }
 
@@ -533,7 +553,7 @@ impl CollisionWorld {
         let excluded = &self.excluded[b];
         let mut go_on = true;
         self.bvh.traverse(|node| {
-            if prunable(aabb_gap(&node.aabb(), aabb), bound()) {
+            if prunable_squared(aabb_gap_squared(&node.aabb(), aabb), bound()) {
                 return TraversalAction::Prune;
             }
             if let Some(o) = node.leaf_data() {
@@ -561,19 +581,50 @@ impl CollisionWorld {
         let mut found: Option<(usize, Body, Option<usize>, Hit)> = None;
         let mut cands = std::mem::take(&mut s.cands);
         cands.clear();
+        // Pairs whose AABBs overlap are ordered by their full bound; the others by their AABB
+        // gap, and get the capsule part of the bound only when that gap does not prune them.
         for &(i, j) in &self.self_pairs {
-            let lb = self.self_bound(s, i as usize, j as usize);
+            let gap = aabb_gap(&s.aabbs[i as usize], &s.aabbs[j as usize]);
+            let (lb, full) = if gap > 0.0 {
+                (gap, false)
+            } else {
+                (self.self_bound(s, i as usize, j as usize), true)
+            };
             if !prunable(lb, best) {
-                cands.push((lb, i, j, true));
+                cands.push((lb, i, j, full));
             }
         }
         let by_bound = |x: &(f64, u32, u32, bool), y: &(f64, u32, u32, bool)| x.0.total_cmp(&y.0);
-        cands.sort_unstable_by(by_bound);
-        for &(lb, i, j, _) in &cands {
+        // The pair of the smallest bound first; then only the pairs its distance does not
+        // prune, in increasing order of their bound (usually few are left to sort).
+        if let Some(k) = (0..cands.len()).min_by(|&x, &y| by_bound(&cands[x], &cands[y])) {
+            cands.swap(0, k);
+        }
+        let mut k = 0;
+        while k < cands.len() {
+            if k == 1 {
+                let mut kept = 1;
+                for m in 1..cands.len() {
+                    if !prunable(cands[m].0, best) {
+                        cands.swap(kept, m);
+                        kept += 1;
+                    }
+                }
+                cands.truncate(kept);
+                cands[1..].sort_unstable_by(by_bound);
+                if cands.len() == 1 {
+                    break;
+                }
+            }
+            let (lb, i, j, full) = cands[k];
+            k += 1;
             if prunable(lb, best) {
                 break;
             }
             let (i, j) = (i as usize, j as usize);
+            if !full && prunable(self.self_bound(s, i, j), best) {
+                continue;
+            }
             // The first pair is evaluated anyway (nothing to beat yet).
             if found.is_some()
                 && matches!(self.self_cell(i, j, s), Some((_, cell)) if self.beyond_by_cell_normal(i, j, s, cell, best))

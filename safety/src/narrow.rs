@@ -563,7 +563,13 @@ fn contact_of(
 ) -> Option<Hit> {
     let grow = r1 + r2;
     let mut pos12 = pos1.inv_mul(pos2);
-    let dir0 = (pos1.rotation.inverse() * guess)
+    // A zero guess (a caller that starts GJK from a kept simplex) is not rotated.
+    let guess = if guess == Vector::ZERO {
+        guess
+    } else {
+        pos1.rotation.inverse() * guess
+    };
+    let dir0 = guess
         .try_normalize()
         .or_else(|| pos12.translation.try_normalize())
         .unwrap_or(Vector::X);
