@@ -438,7 +438,12 @@ impl CollisionWorld {
     /// The table and cell of self pair `i`, `j` at the placed configuration (`s.q`), when the
     /// pair has a table (`collision_model::PairSeeds`).
     #[inline]
-    fn self_cell(&self, i: usize, j: usize, s: &Scratch) -> Option<(&PairSeeds, &SeedCell)> {
+    pub(crate) fn self_cell(
+        &self,
+        i: usize,
+        j: usize,
+        s: &Scratch,
+    ) -> Option<(&PairSeeds, &SeedCell)> {
         let table = self.seeds.get(i * self.bodies.len() + j)?.as_deref()?;
         Some((table, table.cell(&s.q)?))
     }
@@ -640,18 +645,34 @@ impl CollisionWorld {
         }
         cands.clear();
         for b in 0..self.bodies.len() {
-            self.for_obstacles_near(
-                b,
-                &s.aabbs[b],
-                || best,
-                |o| {
-                    let lb = self.obstacle_bound(s, b, o);
-                    if !prunable(lb, best) {
-                        cands.push((lb, b as u32, o as u32, false));
+            let mut near = |o: usize| {
+                let lb = self.obstacle_bound(s, b, o);
+                if !prunable(lb, best) {
+                    cands.push((lb, b as u32, o as u32, false));
+                }
+            };
+            match &self.base_near[b] {
+                // A body of the base frame: its obstacles by AABB gap, kept with the world.
+                Some(list) => {
+                    for &(gap, o) in list {
+                        if prunable(gap, best) {
+                            break;
+                        }
+                        near(o as usize);
                     }
-                    true
-                },
-            );
+                }
+                None => {
+                    self.for_obstacles_near(
+                        b,
+                        &s.aabbs[b],
+                        || best,
+                        |o| {
+                            near(o);
+                            true
+                        },
+                    );
+                }
+            }
         }
         cands.sort_unstable_by(by_bound);
         for &(lb, b, o, _) in &cands {

@@ -592,7 +592,8 @@ mod tests {
     }
 
     #[test]
-    fn self_pairs_started_from_their_table_get_the_distance_of_a_cold_start() {
+    fn self_pairs_started_from_their_table_get_the_distance_of_a_cold_start_and_their_cell_normal_bounds_it(
+    ) {
         let worlds = [
             (world("ur10/ur10.urdf", "base_link", "tool0", 6), 5),
             (
@@ -605,7 +606,7 @@ mod tests {
             let tables = w.seeds.iter().flatten().count();
             assert!(tables >= *min_tables, "{tables} tables");
             let (lo, hi) = w.limits();
-            let mut seeded = 0;
+            let (mut seeded, mut normals) = (0, 0);
             for _ in 0..2000 {
                 // Beyond one turn too, where a periodic axis wraps.
                 let q: Vec<f64> = (0..w.dof())
@@ -640,10 +641,28 @@ mod tests {
                         );
                         let within = w.body_body_within(i, j, s, 0.05).map(|h| h.dist < 0.05);
                         assert_eq!(within.is_some(), cold.dist < 0.05, "{i} {j} at {q:?}");
+                        // The support gap along the cell's normal bounds the distance from below
+                        // (the cold distance is itself within GJK's tolerance below the truth).
+                        let (_, cell) = w.self_cell(i, j, s).unwrap();
+                        if let Some(n) = cell.normal() {
+                            let gap = narrow::gap_along_local(
+                                &s.poses[i],
+                                &a.convex,
+                                &s.poses[j],
+                                &b.convex,
+                                n,
+                            );
+                            assert!(gap <= cold.dist + 1e-9, "{i} {j}: {gap} > {}", cold.dist);
+                            normals += 1;
+                        }
                     }
                 });
             }
             assert!(seeded > 2000, "{seeded} seeded pairs");
+            assert!(
+                normals * 10 > seeded * 9,
+                "{normals} of {seeded} with a normal"
+            );
         }
     }
 

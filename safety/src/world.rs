@@ -11,6 +11,7 @@ use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d_f64::shape::SharedShape;
 use prophet_ik::Chain;
 
+use crate::clearance::aabb_gap;
 use crate::collision_model::{
     allowed_link_pairs, link_bodies, make_body, self_pair_seeds, Body, PairSeeds, RobotBody,
     SelfCollisionSettings,
@@ -101,6 +102,9 @@ pub struct CollisionWorld {
     pub(crate) allowed_with_obstacles: HashSet<(Body, String)>,
     /// For each body: obstacle indices it is never checked against (from the above).
     pub(crate) excluded: Vec<Vec<u32>>,
+    /// For each body of the base frame (which does not move): every checked obstacle with a
+    /// lower bound of their AABB gap, in increasing gap (`None` for the other bodies).
+    pub(crate) base_near: Vec<Option<Vec<(f64, u32)>>>,
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
 }
@@ -207,6 +211,7 @@ impl CollisionWorld {
             bvh: Bvh::new(),
             allowed_with_obstacles,
             excluded: Vec::new(),
+            base_near: Vec::new(),
             lower,
             upper,
         };
@@ -357,6 +362,29 @@ impl CollisionWorld {
                     .collect()
             })
             .collect();
+        let mut frames = vec![Isometry3::identity(); self.chain.dof() + 1];
+        self.chain
+            .joint_frames_into(&vec![0.0; self.chain.dof()], &mut frames);
+        self.base_near = self
+            .bodies
+            .iter()
+            .zip(&self.excluded)
+            .map(|(b, excluded)| {
+                (b.frame == 0).then(|| {
+                    let aabb = b.local_aabb.transform_by(&to_pose(&(frames[0] * b.local)));
+                    let mut near: Vec<(f64, u32)> = (0..self.obstacles.len() as u32)
+                        .filter(|o| !excluded.contains(o))
+                        .map(|o| {
+                            // Less a margin for the rounding of the queries' own AABBs.
+                            let gap = aabb_gap(&aabb, &self.obstacles[o as usize].aabb);
+                            ((gap - 1e-9).max(0.0), o)
+                        })
+                        .collect();
+                    near.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+                    near
+                })
+            })
+            .collect();
     }
 }
 
@@ -368,3 +396,72 @@ fn bounding_sphere(shape: &SharedShape, pose: &Pose) -> (Vector, f64) {
 
 /// Shares one world between threads.
 pub type SharedWorld = Arc<CollisionWorld>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Translation3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The minimum over every checked pair, each by the narrow phase alone (no broad phase).
+    fn all_pairs_minimum(w: &CollisionWorld, q: &[f64]) -> f64 {
+        w.with_scratch(|s| {
+            w.place_bodies(q, s);
+            let mut best = f64::INFINITY;
+            for b in 0..w.bodies.len() {
+                for o in 0..w.obstacles.len() {
+                    if w.excluded[b].contains(&(o as u32)) {
+                        continue;
+                    }
+                    if let Some(h) = w.body_obstacle(b, &s.poses[b], o, 1e6) {
+                        best = best.min(h.dist);
+                    }
+                }
+            }
+            for &(i, j) in &w.self_pairs {
+                if let Some(h) = w.body_body(i as usize, j as usize, s, 1e6) {
+                    best = best.min(h.dist);
+                }
+            }
+            best
+        })
+    }
+
+    #[test]
+    fn clearance_follows_obstacles_added_moved_and_removed_beside_the_base() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/safety");
+        let mut w =
+            CollisionWorld::from_scene(&Scene::from_file(dir.join("clear.json")).unwrap()).unwrap();
+        let at = |x: f64, y: f64, z: f64| {
+            Isometry3::from_parts(Translation3::new(x, y, z), Default::default())
+        };
+        let ball = ShapeSpec::Sphere { radius: 0.05 };
+        let mut rng = ChaCha8Rng::seed_from_u64(14);
+        let (lo, hi) = w.limits();
+        let qs: Vec<Vec<f64>> = (0..50)
+            .map(|_| {
+                (0..6)
+                    .map(|k| rng.random_range(lo[k].max(-3.2)..hi[k].min(3.2)))
+                    .collect()
+            })
+            .collect();
+        let check = |w: &CollisionWorld| {
+            for q in &qs {
+                let (got, want) = (w.clearance(q).distance, all_pairs_minimum(w, q));
+                assert!((got - want).abs() <= 1e-9, "{got} vs {want}");
+            }
+        };
+        w.add_obstacle("far", at(1.5, 0.0, 0.3), &ball).unwrap();
+        check(&w);
+        // Beside the base link (the base frame's obstacle list, kept with the world).
+        w.add_obstacle("base", at(0.14, 0.0, 0.05), &ball).unwrap();
+        check(&w);
+        w.move_obstacle("base", at(0.0, 0.3, 0.05)).unwrap();
+        check(&w);
+        w.move_obstacle("far", at(0.0, -0.12, 0.02)).unwrap();
+        check(&w);
+        w.remove_obstacle("base").unwrap();
+        check(&w);
+    }
+}
