@@ -50,7 +50,7 @@ use prophet_ik::{Chain, Motion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::bounds::{segment_segment_points, BoundingCapsule};
+use crate::bounds::{segment_segment, segment_segment_points, BoundingCapsule};
 use crate::gjk::WarmStart;
 use crate::narrow::{self, Convex};
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
@@ -274,9 +274,29 @@ pub fn compute_allowed_link_pairs(
                 chain.joint_frames_into(&q, &mut frames);
                 let mut d = f64::INFINITY;
                 for x in &ba {
-                    let px = to_pose(&(frames[x.frame] * x.local));
+                    let cx = frames[x.frame] * x.sphere_center;
                     for y in &bb {
+                        // The bounding spheres' gap is a lower bound on the distance. When it
+                        // is beyond `never_close_distance` the sample cannot make the pair
+                        // close, nor "always in contact": the gap stands in for the distance
+                        // and both decisions below come out as with the exact one.
+                        // Then the bounding capsules' gap, the same way.
+                        let cy = frames[y.frame] * y.sphere_center;
+                        let gap = (cx - cy).norm() - x.sphere_radius - y.sphere_radius;
+                        if gap > settings.never_close_distance {
+                            d = d.min(gap);
+                            continue;
+                        }
+                        let px = to_pose(&(frames[x.frame] * x.local));
                         let py = to_pose(&(frames[y.frame] * y.local));
+                        let (xa, xb) = x.capsule.placed(&px);
+                        let (ya, yb) = y.capsule.placed(&py);
+                        let gap =
+                            segment_segment(xa, xb, ya, yb) - x.capsule.radius - y.capsule.radius;
+                        if gap > settings.never_close_distance {
+                            d = d.min(gap);
+                            continue;
+                        }
                         let dist = query::distance(&px, x.shape.as_ref(), &py, y.shape.as_ref())
                             .map(|r| r.distance)
                             .unwrap_or(0.0);

@@ -1,0 +1,125 @@
+//! The sampled allowed-collision set skips the exact distance of samples whose bounding spheres
+//! or capsules are already farther apart than `never_close_distance`. This checks that it comes
+//! out exactly as the definition computed with parry's exact distance on every sample, on the
+//! three shipped robots.
+
+use std::collections::HashSet;
+
+use nalgebra::Isometry3;
+use parry3d_f64::query;
+use prophet_ik::RobotModel;
+use prophet_safety::collision_model::{
+    compute_allowed_link_pairs, link_bodies, Body, RobotBody, SelfCollisionSettings,
+};
+use prophet_safety::shape::to_pose;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn repo(path: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(path)
+}
+
+/// The definition: adjacent links, and pairs that over the sample are always in contact or
+/// never within `never_close_distance`, every sample measured exactly (the same draws as the
+/// library: one generator over the pairs in order, a pair's sample ending once it came close
+/// and was not always in contact).
+fn by_definition(
+    chain: &prophet_ik::Chain,
+    bodies: &[RobotBody],
+    settings: &SelfCollisionSettings,
+) -> HashSet<(usize, usize)> {
+    let links = chain.links();
+    let with_geometry: Vec<usize> = (0..links.len())
+        .filter(|&i| bodies.iter().any(|b| b.owner == Body::Link(i)))
+        .collect();
+    let mut allowed = HashSet::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+    for (ai, &a) in with_geometry.iter().enumerate() {
+        for &b in &with_geometry[ai + 1..] {
+            let (fa, fb) = (links[a].frame, links[b].frame);
+            if fa.abs_diff(fb) <= 1 {
+                allowed.insert((a, b));
+                continue;
+            }
+            let (lo, hi) = (fa.min(fb), fa.max(fb));
+            let mut q = vec![0.0; chain.dof()];
+            let (mut min_d, mut always) = (f64::INFINITY, true);
+            for _ in 0..settings.samples {
+                for (k, qk) in q.iter_mut().enumerate().take(hi).skip(lo) {
+                    let l = &chain.joints()[k].limits;
+                    let (l0, l1) = (
+                        l.lower.max(-std::f64::consts::PI),
+                        l.upper.min(std::f64::consts::PI),
+                    );
+                    *qk = if l1 > l0 {
+                        rng.random_range(l0..l1)
+                    } else {
+                        l0
+                    };
+                }
+                chain.joint_frames_into(&q, &mut frames);
+                let mut d = f64::INFINITY;
+                for x in bodies.iter().filter(|x| x.owner == Body::Link(a)) {
+                    for y in bodies.iter().filter(|y| y.owner == Body::Link(b)) {
+                        let px = to_pose(&(frames[x.frame] * x.local));
+                        let py = to_pose(&(frames[y.frame] * y.local));
+                        let dist = query::distance(&px, x.shape.as_ref(), &py, y.shape.as_ref())
+                            .map(|r| r.distance)
+                            .unwrap_or(0.0);
+                        d = d.min(dist);
+                    }
+                }
+                min_d = min_d.min(d);
+                always &= d <= 0.0;
+                if !always && min_d <= settings.never_close_distance {
+                    break;
+                }
+            }
+            if always || min_d > settings.never_close_distance {
+                allowed.insert((a, b));
+            }
+        }
+    }
+    allowed
+}
+
+#[test]
+fn the_sampled_allowed_pairs_of_every_shipped_robot_are_those_of_the_exact_definition() {
+    let (mut sampled_allowed, mut checked) = (0, 0);
+    for (urdf, base, tip) in [
+        ("scenes/robots/ur10/ur10.urdf", "base_link", "tool0"),
+        ("scenes/robots/ur5/ur5.urdf", "base_link", "tool0"),
+        (
+            "scenes/robots/panda/panda.urdf",
+            "panda_link0",
+            "panda_hand_tcp",
+        ),
+    ] {
+        let model = RobotModel::from_urdf_file(repo(urdf)).unwrap();
+        let chain = model.chain(base, tip).unwrap();
+        let bodies = link_bodies(&chain).unwrap();
+        for (seed, never_close_distance) in [(7, 0.02), (8, 0.05)] {
+            let settings = SelfCollisionSettings {
+                samples: 2_000,
+                never_close_distance,
+                seed,
+            };
+            let fast = compute_allowed_link_pairs(&chain, &bodies, &settings);
+            let exact = by_definition(&chain, &bodies, &settings);
+            assert_eq!(fast, exact, "{urdf}, seed {seed}, {never_close_distance} m");
+            let adjacent = |&(a, b): &(usize, usize)| {
+                chain.links()[a].frame.abs_diff(chain.links()[b].frame) <= 1
+            };
+            sampled_allowed += fast.iter().filter(|p| !adjacent(p)).count();
+            checked += fast.len();
+        }
+    }
+    // The sample decided something: some non-adjacent pairs were allowed by it.
+    assert!(
+        sampled_allowed > 0 && checked > sampled_allowed,
+        "{sampled_allowed} / {checked}"
+    );
+}
