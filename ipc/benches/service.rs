@@ -146,7 +146,6 @@ fn run_server(service: String) {
         ..Default::default()
     };
     settings.all_workers_poll = std::env::var_os("PROPHET_IPC_BENCH_ALL_POLL").is_some();
-    settings.placement.move_off_shared_core = std::env::var_os("PROPHET_IPC_BENCH_STAY").is_none();
     if let Some(hot) = var("PROPHET_IPC_BENCH_SERVER_HOT_US") {
         settings.backoff.hot = Duration::from_micros(hot);
         settings.backoff.spin = settings.backoff.spin.max(settings.backoff.hot);
@@ -208,29 +207,6 @@ fn ipc_plan(c: &mut Client, r: &Request) -> (f64, f64, f64) {
     let answer = c.plan(r).unwrap();
     let rt = us(t.elapsed());
     (rt, answer.timings.total_us, answer.timings.server_us)
-}
-
-/// The server workers' allowed CPUs (`/proc/.../status`), to see whether one moved.
-fn worker_masks(server_pid: u32) -> String {
-    let Ok(tasks) = std::fs::read_dir(format!("/proc/{server_pid}/task")) else {
-        return String::new();
-    };
-    let mut masks: Vec<String> = tasks
-        .flatten()
-        .filter_map(|t| {
-            let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
-            comm.starts_with("prophet-worker").then_some(())?;
-            let status = std::fs::read_to_string(t.path().join("status")).ok()?;
-            let list = status
-                .lines()
-                .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?
-                .trim()
-                .to_string();
-            Some(format!("{{{list}}}"))
-        })
-        .collect();
-    masks.sort();
-    masks.join(", ")
 }
 
 /// The CPU a thread last ran on (`/proc/.../stat`, field 39).
@@ -584,15 +560,7 @@ fn main() {
         } else {
             "one idle worker polls at a time"
         };
-        let moving = if std::env::var_os("PROPHET_IPC_BENCH_STAY").is_some() {
-            "workers stay where the scheduler puts them (PROPHET_IPC_BENCH_STAY)"
-        } else {
-            "the polling worker moves off a shared core"
-        };
-        println!(
-            "## {workers} worker(s), {polling}, {moving}, load average {}",
-            load()
-        );
+        println!("## {workers} worker(s), {polling}, load average {}", load());
         if workers == 2 {
             // 1. Round trip of a request that plans nothing.
             for i in 0..1000 {
@@ -637,10 +605,6 @@ fn main() {
                 std::env::var_os("PROPHET_IPC_BENCH_PLACEMENT").map(|_| server.child.id());
             overhead_rounds(&mut c, &inproc, rounds, per_round, placement);
             overhead_blocks(&mut c, &inproc, rounds, per_round, 50);
-            println!(
-                "  server workers' allowed CPUs now: {}",
-                worker_masks(server.child.id())
-            );
         }
         // 4. Throughput: 4 client threads, each its own client port, near-start goals.
         let per = if test_mode { 50 } else { n / 4 };

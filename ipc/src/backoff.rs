@@ -65,30 +65,17 @@ impl Backoff {
         self.sleep = self.settings.first_sleep;
     }
 
-    /// Waits one step; says how.
-    pub fn wait(&mut self) -> Waited {
+    /// Waits one step.
+    pub fn wait(&mut self) {
         let since = *self.idle_since.get_or_insert_with(Instant::now);
         let idle = since.elapsed();
         if idle < self.settings.hot {
             std::hint::spin_loop();
-            Waited::Spun
         } else if idle < self.settings.spin {
-            let t = Instant::now();
             std::thread::yield_now();
-            Waited::Yielded(t.elapsed())
         } else {
             std::thread::sleep(self.sleep);
             self.sleep = (self.sleep * 2).min(self.settings.max_sleep);
-            Waited::Slept
         }
     }
-}
-
-/// How a [`Backoff::wait`] step waited.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Waited {
-    Spun,
-    /// Gave the core away; it came back after this long (long: another thread ran meanwhile).
-    Yielded(Duration),
-    Slept,
 }

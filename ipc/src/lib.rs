@@ -9,7 +9,6 @@ pub mod backoff;
 pub mod client;
 pub mod decode;
 pub mod messages;
-pub mod placement;
 pub mod scenes;
 pub mod server;
 pub mod service;

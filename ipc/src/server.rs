@@ -30,13 +30,12 @@ use prophet_planner::pipeline::GoalFailure;
 use prophet_planner::{PlanError, PlanResult, PlanStatus, Planner, PlannerSettings};
 use tracing::{debug, info, warn};
 
-use crate::backoff::{Backoff, BackoffSettings, Waited};
+use crate::backoff::{Backoff, BackoffSettings};
 use crate::decode::{check_joint_counts, decode, Decoded, RequestError};
 use crate::messages::{
     fixed_str, GoalFailureKind, Request, RequestKind, Response, Stats, Status, Timings, KIND_LEN,
     MAX_DOF, MAX_POINTS, NAME_LEN, POINTS_PER_CHUNK, SOURCE_LEN,
 };
-use crate::placement::{AnswerCount, CoreWatch, PlacementSettings};
 use crate::scenes::SceneRegistry;
 use crate::service::{open_or_create, ServiceError, DEFAULT_SERVICE};
 use crate::stats::ServerStats;
@@ -75,9 +74,6 @@ pub struct ServerSettings {
     /// Every idle worker polls the port, instead of one at a time (default false: one holds
     /// the turn, the others sleep; `turn.rs` says why). For comparisons.
     pub all_workers_poll: bool,
-    /// Whether the polling worker moves off a core it shares with a busy thread
-    /// (`placement.rs`).
-    pub placement: PlacementSettings,
     /// How often the main thread looks for dead nodes to clean up (default 1 s).
     pub cleanup_interval: Duration,
 }
@@ -90,7 +86,6 @@ impl Default for ServerSettings {
             planner: PlannerSettings::default(),
             backoff: BackoffSettings::default(),
             all_workers_poll: false,
-            placement: PlacementSettings::default(),
             cleanup_interval: Duration::from_secs(1),
         }
     }
@@ -100,7 +95,6 @@ impl ServerSettings {
     pub fn validate(&self) -> Result<(), String> {
         self.planner.validate()?;
         self.backoff.validate()?;
-        self.placement.validate()?;
         if self.cleanup_interval.is_zero() {
             return Err("cleanup_interval must be positive".into());
         }
@@ -249,7 +243,6 @@ fn serve_with(
     let workers = settings.worker_count();
     let stats = Arc::new(ServerStats::new(workers, registry.len()));
     let turn = Arc::new(PollTurn::default());
-    let answers = Arc::new(AnswerCount::default());
     info!(service = %settings.service, workers, scenes = ?registry.names(), "prophet serve: ready");
     let handles: Vec<JoinHandle<()>> = (0..workers)
         .map(|i| {
@@ -261,7 +254,6 @@ fn serve_with(
                 stop: stop.clone(),
                 settings: settings.clone(),
                 turn: turn.clone(),
-                answers: answers.clone(),
                 planners: Vec::new(),
                 blank: Box::default(),
                 answered: None,
@@ -355,8 +347,6 @@ struct Worker {
     settings: ServerSettings,
     /// Which worker polls the port.
     turn: Arc<PollTurn>,
-    /// All workers' answers (for [`CoreWatch`]: whether another worker answered meanwhile).
-    answers: Arc<AnswerCount>,
     /// Searched in order (a server usually has one entry per scene): no key is built, hashed
     /// or allocated per request.
     planners: Vec<Cached>,
@@ -373,7 +363,6 @@ impl Worker {
     /// another one does (see the module doc of [`crate::turn`]).
     fn run(mut self) {
         let mut backoff = Backoff::new(self.settings.backoff);
-        let mut watch = CoreWatch::new(self.settings.placement);
         let (first_nap, max_nap) = (
             self.settings.backoff.first_sleep,
             self.settings.backoff.max_sleep,
@@ -415,8 +404,6 @@ impl Worker {
                         }
                     }
                     self.handle(active);
-                    self.answers.add();
-                    watch.answered();
                     backoff.reset();
                     leading = !shared || self.turn.try_take();
                     if !leading {
@@ -428,11 +415,7 @@ impl Worker {
                     // right after sees this answer), and the turn is taken back first: a
                     // follower that runs now does not find it free with the client's next
                     // request waiting and take over the port.
-                    let t = Instant::now();
                     std::thread::yield_now();
-                    if leading {
-                        watch.yielded(t.elapsed(), &self.answers);
-                    }
                 }
                 Ok(None) => {
                     if self.answered.take().is_some() {
@@ -442,9 +425,7 @@ impl Worker {
                         self.turn.give_up();
                         break;
                     }
-                    if let Waited::Yielded(took) = backoff.wait() {
-                        watch.yielded(took, &self.answers);
-                    }
+                    backoff.wait();
                 }
                 Err(e) => {
                     warn!(error = ?e, "prophet serve: receive failed");
