@@ -37,6 +37,7 @@ use std::time::Instant;
 use prophet_policy::env::EnvConfig;
 use prophet_policy::inference::{Actor, InferenceError, Scratch};
 use prophet_policy::observation::{GoalConfigurations, Observer};
+use prophet_policy::robot_signature::RobotSignature;
 
 use crate::pipeline::{Candidate, Context, FoundPath, PathSource};
 
@@ -55,6 +56,9 @@ pub struct PolicySourceSettings {
     /// The environment the actor was trained in (observation scales, `max_joint_step`,
     /// `max_steps`, tolerances, `collision_margin`); its scene source is not used.
     pub env: EnvConfig,
+    /// The robot the actor was trained on (from the manifest): worlds of another robot are
+    /// skipped, even when their observation has the actor's size (`None`: not checked).
+    pub robot: Option<RobotSignature>,
     /// Largest joint distance (max-norm, rad) from the rollout's last configuration to the
     /// candidate it snaps to (default 0.2).
     pub snap_tolerance: f64,
@@ -68,6 +72,7 @@ impl Default for PolicySourceSettings {
     fn default() -> Self {
         PolicySourceSettings {
             env: EnvConfig::default(),
+            robot: None,
             snap_tolerance: 0.2,
             connect_every: CONNECT_EVERY_DEFAULT,
         }
@@ -142,6 +147,7 @@ impl PolicySource {
         let (actor, manifest) = Actor::load(path)?;
         let settings = PolicySourceSettings {
             env: manifest.env.unwrap_or_default(),
+            robot: manifest.robot,
             ..settings
         };
         Self::new(actor, settings)
@@ -182,6 +188,15 @@ impl PolicySource {
                 "policy source skipped: the actor does not fit this robot"
             );
             return None;
+        }
+        if let Some(trained) = &self.settings.robot {
+            if let Some(difference) = trained.difference(&RobotSignature::of(world.chain())) {
+                tracing::warn!(
+                    %difference,
+                    "policy source skipped: the actor was trained on another robot"
+                );
+                return None;
+            }
         }
         // Goals in the order of their best-ranked candidate.
         let mut goals: Vec<usize> = Vec::new();

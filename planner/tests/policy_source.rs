@@ -14,6 +14,7 @@ use prophet_planner::policy_source::{PolicySource, PolicySourceSettings};
 use prophet_planner::{PlanStatus, Planner, PlannerSettings};
 use prophet_policy::env::EnvConfig;
 use prophet_policy::inference::{Actor, Dense};
+use prophet_policy::robot_signature::RobotSignature;
 use prophet_safety::generate::{default_urdf, generate, Family, GeneratorSettings};
 use prophet_safety::scene::GoalTarget;
 use prophet_safety::{CollisionWorld, Scene};
@@ -311,6 +312,66 @@ fn an_actor_of_another_robot_is_skipped() {
     };
     assert_eq!(
         source.find(&ctx, &scene.start, &cands, far_deadline()),
+        None
+    );
+}
+
+#[test]
+fn an_actor_of_the_right_size_trained_on_another_robot_is_skipped() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let signature = |urdf: &str| {
+        let model = prophet_ik::RobotModel::from_urdf_file(repo.join(urdf)).unwrap();
+        RobotSignature::of(&model.chain("base_link", "tool0").unwrap())
+    };
+    let settings = PlannerSettings::default();
+    let (mut own, mut other) = (0, 0);
+    for index in 0..6 {
+        let scene = table_scene(index);
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        let ctx = Context {
+            world: &world,
+            margin: scene.clearance,
+            settings: &settings,
+        };
+        // The seeking actor fits the UR10's observation either way; only the record differs.
+        for (urdf, count) in [
+            ("scenes/robots/ur10/ur10.urdf", &mut own),
+            ("scenes/robots/ur5/ur5.urdf", &mut other),
+        ] {
+            let source = PolicySource::new(
+                seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]),
+                PolicySourceSettings {
+                    connect_every: 0,
+                    robot: Some(signature(urdf)),
+                    ..PolicySourceSettings::default()
+                },
+            )
+            .unwrap();
+            *count += usize::from(
+                source
+                    .rollout_path(&ctx, &scene.start, &cands, far_deadline())
+                    .is_some(),
+            );
+        }
+    }
+    assert!(own >= 3, "recorded as a UR10, the actor reaches {own} of 6");
+    assert_eq!(
+        other, 0,
+        "recorded as a UR5, the actor never runs on the UR10"
+    );
+}
+
+#[test]
+fn the_shipped_policy_records_the_robot_of_its_training_scenes() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (_, manifest) = Actor::load(&repo.join("scenes/policies/ur10")).unwrap();
+    let recorded = manifest
+        .robot
+        .expect("the shipped manifest names its robot");
+    let env = prophet_policy::env::Env::new(manifest.env.expect("and its environment"), 0).unwrap();
+    assert_eq!(
+        recorded.difference(&RobotSignature::of(env.scene().world.chain())),
         None
     );
 }

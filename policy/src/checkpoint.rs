@@ -39,6 +39,9 @@ pub struct PolicyManifest {
     pub seed: u64,
     /// Environment steps trained.
     pub steps: u64,
+    /// The robot's kinematics (`None`: not recorded, as in checkpoints before session 6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<crate::robot_signature::RobotSignature>,
 }
 
 /// One named f32 array, row-major.

@@ -295,6 +295,9 @@ pub struct ActorManifest {
     pub seed: u64,
     #[serde(default)]
     pub steps: u64,
+    /// The robot the actor was trained on; `None` when the manifest does not say.
+    #[serde(default)]
+    pub robot: Option<crate::robot_signature::RobotSignature>,
 }
 
 impl Actor {

@@ -16,6 +16,7 @@ pub mod nn;
 pub mod observation;
 pub mod prior;
 pub mod reward;
+pub mod robot_signature;
 #[cfg(feature = "train")]
 pub mod train;
 

@@ -146,6 +146,7 @@ fn every_actor_checkpoint_matches_a_plain_forward_over_its_arrays() {
             algo: algo.to_string(),
             seed: 11,
             steps: 0,
+            robot: None,
         };
         write_checkpoint(&dir, &arrays, &manifest).unwrap();
         let read = read_arrays(&dir.join("policy.safetensors")).unwrap();

@@ -52,6 +52,7 @@ fn the_backend_free_actor_reproduces_tch_on_every_learners_checkpoint() {
             algo: algo.to_string(),
             seed: 23,
             steps: 0,
+            robot: None,
         };
         write_checkpoint(&dir, &learner_arrays(learner.as_ref()), &manifest).unwrap();
         let (actor, read) = Actor::load(&dir).unwrap();

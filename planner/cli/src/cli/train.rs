@@ -134,6 +134,7 @@ pub use with_libtorch::run;
 mod arm {
     use prophet_policy::env::{Env, EnvConfig, GoalSet, SceneSource};
     use prophet_policy::reward::RewardSettings;
+    use prophet_policy::robot_signature::RobotSignature;
     use prophet_policy::Environment;
     use prophet_safety::generate::Family;
     use serde_json::Value;
@@ -256,6 +257,13 @@ mod arm {
         /// The training environment's configuration, for the checkpoint's manifest.
         pub fn config_json(&self) -> Value {
             serde_json::to_value(&self.training).expect("EnvConfig serialises")
+        }
+
+        /// The kinematics of the training scenes' robot (of the first scene), for the manifest.
+        pub fn robot(&self) -> Result<RobotSignature, CliError> {
+            let env = Env::new(self.training.clone(), self.seed)
+                .map_err(|e| CliError::bad_input(e.kind(), e.to_string()))?;
+            Ok(RobotSignature::of(env.scene().world.chain()))
         }
     }
 }
@@ -647,6 +655,7 @@ mod with_libtorch {
             algo: variant.clone(),
             seed: args.seed,
             steps: args.steps,
+            robot: Some(arm.robot()?),
         };
         write_checkpoint(dir, &arrays, &manifest).map_err(|e| failed(e.kind(), &e))?;
         write_curve_csv(&report.curve, &dir.join("curve.csv")).map_err(|e| failed(e.kind(), &e))?;
