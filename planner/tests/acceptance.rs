@@ -763,6 +763,58 @@ fn with_the_shipped_policy_the_same_bar_holds() {
     acceptance(Some(&policy));
 }
 
+/// Scenes of robots the policy was not trained on (scenes/panda, scenes/ur5; a 7-joint arm and a
+/// 6-joint arm with the UR10's joints but other lengths), planned with the shipped UR10 policy
+/// plugged in: every one solved, and every promise above checked by the same independent dense
+/// check, built from each robot's own URDF.
+#[test]
+fn scenes_of_other_robots_are_solved_safely_with_the_ur10_policy_plugged_in() {
+    let policy = PolicySource::load(&repo().join("scenes/policies/ur10")).expect("shipped policy");
+    let mut problems = Vec::new();
+    for dir in ["scenes/panda", "scenes/ur5"] {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(repo().join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        files.sort();
+        for f in files {
+            problems.push(Problem {
+                name: format!("{dir}/{}", f.file_name().unwrap().to_str().unwrap()),
+                scene: Scene::from_file(&f).unwrap(),
+                expect: Expect::Feasible,
+                witnesses: Vec::new(),
+                narrow: false,
+            });
+        }
+    }
+    assert!(
+        problems.len() >= 7,
+        "the shipped Panda and UR5 scenes are there"
+    );
+    let tally = Mutex::new(Tally::default());
+    for problem in &problems {
+        run(
+            problem,
+            &link_solids(&problem.scene.chain),
+            &tally,
+            Some(&policy),
+        );
+    }
+    let t = tally.into_inner().unwrap();
+    println!(
+        "other robots: {} / {} solved, sources {:?}",
+        t.solved, t.feasible, t.sources
+    );
+    assert!(t.failures.is_empty(), "{:#?}", t.failures);
+    assert_eq!(
+        (t.solved, t.feasible),
+        (problems.len(), problems.len()),
+        "{:?}",
+        t.unsolved
+    );
+}
+
 fn acceptance(policy: Option<&PolicySource>) {
     let mut jobs: Vec<(Family, u64, Variant)> = Vec::new();
     for family in [Family::TableLow, Family::TableMedium, Family::TableHigh] {
