@@ -328,3 +328,35 @@ fn from_the_repository_root_plan_loads_the_shipped_policy_by_default() {
     assert_ne!(role(&[]), "absent");
     assert_eq!(role(&["--policy", "none"]), "absent");
 }
+
+/// A policy that does not fit the scene's robot is skipped and the report says so, with the
+/// reason: the shipped UR10 policy on a UR5 scene where no straight line certifies.
+#[test]
+fn the_report_says_the_policy_was_skipped_on_a_robot_it_does_not_fit() {
+    let dir = temp_dir("skipped-policy");
+    let traj = dir.join("ur5.traj.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
+        .current_dir(repo(""))
+        .args([
+            "plan",
+            repo("scenes/ur5/ur5_wall_roof.json").to_str().unwrap(),
+            "-o",
+            traj.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
+    assert_eq!(t["report"]["policy"], "skipped");
+    assert!(t["report"]["tried"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|s| s == "policy"));
+    let summary = String::from_utf8_lossy(&out.stderr);
+    assert!(summary.contains("does not fit this robot"), "{summary}");
+}

@@ -38,6 +38,7 @@ use prophet_policy::env::EnvConfig;
 use prophet_policy::inference::{Actor, InferenceError, Scratch};
 use prophet_policy::observation::{GoalConfigurations, Observer};
 use prophet_policy::robot_signature::RobotSignature;
+use prophet_safety::CollisionWorld;
 
 use crate::pipeline::{Candidate, Context, FoundPath, PathSource};
 
@@ -161,6 +162,35 @@ impl PolicySource {
         &self.settings
     }
 
+    /// Whether the actor can run on `world`'s robot: `Err` with the reason when its observation
+    /// or action size differs, or when it was trained on another robot (the manifest's
+    /// [`RobotSignature`]). The rollout skips such worlds.
+    pub fn fits(&self, world: &CollisionWorld) -> Result<(), String> {
+        let mut observer = Observer::new(self.settings.env.observation);
+        let expected = prophet_policy::observation::observation_dim(
+            world.dof(),
+            observer.feature_bodies(world),
+        );
+        let steps = self.settings.env.max_joint_step.len();
+        if expected != self.actor.observation_dim()
+            || world.dof() != self.actor.action_dim()
+            || (steps != 1 && steps != world.dof())
+        {
+            return Err(format!(
+                "the actor takes {} observations and {} actions, this robot has {expected} and {}",
+                self.actor.observation_dim(),
+                self.actor.action_dim(),
+                world.dof()
+            ));
+        }
+        if let Some(trained) = &self.settings.robot {
+            if let Some(difference) = trained.difference(&RobotSignature::of(world.chain())) {
+                return Err(format!("trained on another robot ({difference})"));
+            }
+        }
+        Ok(())
+    }
+
     /// The policy's raw rollout, before the shortcut: the waypoints of the first goal (in
     /// the order of [`PathSource::find`]) it reaches, start first and a candidate last, and the
     /// index of that candidate in `candidates`.
@@ -172,32 +202,11 @@ impl PolicySource {
         deadline: Instant,
     ) -> Option<(Vec<Vec<f64>>, usize)> {
         let world = ctx.world;
-        let mut observer = Observer::new(self.settings.env.observation);
-        let expected = prophet_policy::observation::observation_dim(
-            world.dof(),
-            observer.feature_bodies(world),
-        );
-        let steps = self.settings.env.max_joint_step.len();
-        if expected != self.actor.observation_dim()
-            || world.dof() != self.actor.action_dim()
-            || (steps != 1 && steps != world.dof())
-        {
-            tracing::warn!(
-                actor_observations = self.actor.observation_dim(),
-                env_observations = expected,
-                "policy source skipped: the actor does not fit this robot"
-            );
+        if let Err(reason) = self.fits(world) {
+            tracing::warn!(%reason, "policy source skipped");
             return None;
         }
-        if let Some(trained) = &self.settings.robot {
-            if let Some(difference) = trained.difference(&RobotSignature::of(world.chain())) {
-                tracing::warn!(
-                    %difference,
-                    "policy source skipped: the actor was trained on another robot"
-                );
-                return None;
-            }
-        }
+        let mut observer = Observer::new(self.settings.env.observation);
         // Goals in the order of their best-ranked candidate.
         let mut goals: Vec<usize> = Vec::new();
         for c in candidates {
