@@ -103,10 +103,14 @@ fn source(actor: Actor) -> PolicySource {
 
 /// The seeking actor's source with goal connect every `connect_every` steps (0: never).
 fn seeking_source(connect_every: usize) -> PolicySource {
-    let settings = PolicySourceSettings {
+    seeking_source_with(PolicySourceSettings {
         connect_every,
         ..PolicySourceSettings::default()
-    };
+    })
+}
+
+/// The seeking actor's source with `settings`.
+fn seeking_source_with(settings: PolicySourceSettings) -> PolicySource {
     PolicySource::new(
         seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]),
         settings,
@@ -191,21 +195,54 @@ fn far_deadline() -> Instant {
     Instant::now() + Duration::from_secs(30)
 }
 
+/// A scene with its world and the planner's candidates, as the source gets them.
+struct Problem {
+    scene: Scene,
+    world: CollisionWorld,
+    cands: Vec<Candidate>,
+}
+
+impl Problem {
+    fn of(scene: Scene) -> Problem {
+        let world = CollisionWorld::from_scene(&scene).unwrap();
+        let cands = candidates(&scene, &world);
+        Problem {
+            scene,
+            world,
+            cands,
+        }
+    }
+
+    /// The planner's context for this scene at its clearance.
+    fn ctx<'a>(&'a self, settings: &'a PlannerSettings) -> Context<'a> {
+        Context {
+            world: &self.world,
+            margin: self.scene.clearance,
+            settings,
+        }
+    }
+
+    /// What `source` finds here within a far deadline.
+    fn find(&self, source: &PolicySource) -> Option<prophet_planner::pipeline::FoundPath> {
+        source.find(
+            &self.ctx(&PlannerSettings::default()),
+            &self.scene.start,
+            &self.cands,
+            far_deadline(),
+        )
+    }
+}
+
 #[test]
 fn the_policy_rollout_follows_the_policy_and_ends_exactly_on_a_candidate() {
     let source = seeking_source(0);
     let settings = PlannerSettings::default();
     let mut found = 0;
     for index in 0..6 {
-        let scene = table_scene(index);
-        let world = CollisionWorld::from_scene(&scene).unwrap();
-        let cands = candidates(&scene, &world);
+        let p = Problem::of(table_scene(index));
+        let (scene, world, cands) = (&p.scene, &p.world, &p.cands);
         assert!(!cands.is_empty());
-        let ctx = Context {
-            world: &world,
-            margin: scene.clearance,
-            settings: &settings,
-        };
+        let ctx = p.ctx(&settings);
         // The source tries the first-ranked goal first: the reference does the same.
         let first_goal = cands[0].goal;
         let goal_indices: Vec<usize> = (0..cands.len())
@@ -263,57 +300,21 @@ fn the_policy_rollout_follows_the_policy_and_ends_exactly_on_a_candidate() {
 #[test]
 fn a_policy_that_never_moves_finds_nothing() {
     let source = source(seeking_actor(0.0, [0.0; DOF]));
-    let scene = table_scene(0);
-    let world = CollisionWorld::from_scene(&scene).unwrap();
-    let cands = candidates(&scene, &world);
-    let settings = PlannerSettings::default();
-    let ctx = Context {
-        world: &world,
-        margin: scene.clearance,
-        settings: &settings,
-    };
-    assert_eq!(
-        source.find(&ctx, &scene.start, &cands, far_deadline()),
-        None
-    );
+    assert_eq!(Problem::of(table_scene(0)).find(&source), None);
 }
 
 #[test]
 fn a_policy_that_drives_into_the_table_finds_nothing() {
     // Shoulder lift and elbow pushed down at full speed whatever the observation.
     let source = source(seeking_actor(0.0, [0.0, 10.0, 10.0, 0.0, 0.0, 0.0]));
-    let scene = table_scene(1);
-    let world = CollisionWorld::from_scene(&scene).unwrap();
-    let cands = candidates(&scene, &world);
-    let settings = PlannerSettings::default();
-    let ctx = Context {
-        world: &world,
-        margin: scene.clearance,
-        settings: &settings,
-    };
-    assert_eq!(
-        source.find(&ctx, &scene.start, &cands, far_deadline()),
-        None
-    );
+    assert_eq!(Problem::of(table_scene(1)).find(&source), None);
 }
 
 #[test]
 fn an_actor_of_another_robot_is_skipped() {
     let w = vec![0.0f32; 10 * 6];
     let source = source(Actor::new(vec![Dense::from_rows(10, 6, &w, &[0.0; 6])]));
-    let scene = table_scene(0);
-    let world = CollisionWorld::from_scene(&scene).unwrap();
-    let cands = candidates(&scene, &world);
-    let settings = PlannerSettings::default();
-    let ctx = Context {
-        world: &world,
-        margin: scene.clearance,
-        settings: &settings,
-    };
-    assert_eq!(
-        source.find(&ctx, &scene.start, &cands, far_deadline()),
-        None
-    );
+    assert_eq!(Problem::of(table_scene(0)).find(&source), None);
 }
 
 #[test]
@@ -326,31 +327,21 @@ fn an_actor_of_the_right_size_trained_on_another_robot_is_skipped() {
     let settings = PlannerSettings::default();
     let (mut own, mut other) = (0, 0);
     for index in 0..6 {
-        let scene = table_scene(index);
-        let world = CollisionWorld::from_scene(&scene).unwrap();
-        let cands = candidates(&scene, &world);
-        let ctx = Context {
-            world: &world,
-            margin: scene.clearance,
-            settings: &settings,
-        };
+        let p = Problem::of(table_scene(index));
+        let ctx = p.ctx(&settings);
         // The seeking actor fits the UR10's observation either way; only the record differs.
         for (urdf, count) in [
             ("scenes/robots/ur10/ur10.urdf", &mut own),
             ("scenes/robots/ur5/ur5.urdf", &mut other),
         ] {
-            let source = PolicySource::new(
-                seeking_actor(std::f32::consts::PI / STEP as f32, [0.0; DOF]),
-                PolicySourceSettings {
-                    connect_every: 0,
-                    robot: Some(signature(urdf)),
-                    ..PolicySourceSettings::default()
-                },
-            )
-            .unwrap();
+            let source = seeking_source_with(PolicySourceSettings {
+                connect_every: 0,
+                robot: Some(signature(urdf)),
+                ..PolicySourceSettings::default()
+            });
             *count += usize::from(
                 source
-                    .rollout_path(&ctx, &scene.start, &cands, far_deadline())
+                    .rollout_path(&ctx, &p.scene.start, &p.cands, far_deadline())
                     .is_some(),
             );
         }
@@ -382,18 +373,13 @@ fn the_policy_source_hands_over_a_certified_shortcut_of_its_rollout_ending_on_th
     let settings = PlannerSettings::default();
     let (mut shortened, mut handed_raw) = (0, 0);
     for index in 0..12 {
-        let scene = if index < 6 {
+        let p = Problem::of(if index < 6 {
             table_scene(index)
         } else {
             medium_scene(index)
-        };
-        let world = CollisionWorld::from_scene(&scene).unwrap();
-        let cands = candidates(&scene, &world);
-        let ctx = Context {
-            world: &world,
-            margin: scene.clearance,
-            settings: &settings,
-        };
+        });
+        let (scene, world, cands) = (&p.scene, &p.world, &p.cands);
+        let ctx = p.ctx(&settings);
         let raw = source.rollout_path(&ctx, &scene.start, &cands, far_deadline());
         let found = source.find(&ctx, &scene.start, &cands, far_deadline());
         let (Some((raw, candidate)), Some(f)) = (raw, found) else {
@@ -447,14 +433,9 @@ fn goal_connect_ends_the_rollout_on_a_certified_segment_to_a_candidate() {
     let settings = PlannerSettings::default();
     let mut connected = 0;
     for index in 0..6 {
-        let scene = table_scene(index);
-        let world = CollisionWorld::from_scene(&scene).unwrap();
-        let cands = candidates(&scene, &world);
-        let ctx = Context {
-            world: &world,
-            margin: scene.clearance,
-            settings: &settings,
-        };
+        let p = Problem::of(table_scene(index));
+        let (scene, world, cands) = (&p.scene, &p.world, &p.cands);
+        let ctx = p.ctx(&settings);
         let plain = seeking_source(0).rollout_path(&ctx, &scene.start, &cands, far_deadline());
         let with = seeking_source(3).rollout_path(&ctx, &scene.start, &cands, far_deadline());
         let (Some((plain, _)), Some((with, candidate))) = (plain, with) else {
