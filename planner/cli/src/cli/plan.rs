@@ -131,7 +131,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
     let min_clearance = result.min_clearance.expect("solved");
     // Whether the policy (when one is loaded) produced the path: the straight lines are tried
     // before it, the optimiser and the sampler after it.
-    let skipped = policy.as_ref().and_then(|p| p.fits(&world).err());
+    let skipped = || policy.as_ref().and_then(|p| p.fits(&world).err());
     let (policy_role, by) = if source.starts_with("policy") {
         ("reached", "the learned policy".to_string())
     } else if policy.is_none() {
@@ -141,7 +141,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
             "not_needed",
             "a certified straight line, tried before the policy".to_string(),
         )
-    } else if let Some(reason) = &skipped {
+    } else if let Some(reason) = skipped() {
         (
             "skipped",
             format!("a fallback; the policy does not fit this robot: {reason}"),
