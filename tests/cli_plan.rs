@@ -45,6 +45,29 @@ fn generate(dir: &Path, family: &str, count: usize, seed: u64) -> (i32, String) 
     ])
 }
 
+/// `prophet plan SCENE -o TRAJ EXTRA...` run from `cwd` (the test's own directory when `None`),
+/// which must succeed: the written trajectory's report and the summary line (stderr).
+fn plan_report(scene: &Path, traj: &Path, extra: &[&str], cwd: Option<&Path>) -> (Value, String) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_prophet"));
+    if let Some(dir) = cwd {
+        cmd.current_dir(dir);
+    }
+    let out = cmd
+        .args([
+            "plan",
+            scene.to_str().unwrap(),
+            "-o",
+            traj.to_str().unwrap(),
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    let summary = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{}: {summary}", scene.display());
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(traj).unwrap()).unwrap();
+    (t["report"].clone(), summary)
+}
+
 /// A scene like the shipped demo with `goals` replaced, written next to the shipped scenes'
 /// robot (the URDF path is relative to the scene file).
 fn scene_with_goals(dir: &Path, goals: &str) -> PathBuf {
@@ -210,21 +233,8 @@ fn with_a_policy_plan_says_whether_the_policy_a_fallback_or_a_straight_line_prod
     for i in 0..6 {
         let scene = dir.join(format!("table_medium_{i:04}.json"));
         let traj = dir.join(format!("{i}.traj.json"));
-        let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
-            .args([
-                "plan",
-                scene.to_str().unwrap(),
-                "--policy",
-                policy.to_str().unwrap(),
-                "-o",
-                traj.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "scene {i}");
-        let summary = String::from_utf8(out.stderr).unwrap();
-        let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
-        let report = &t["report"];
+        let (report, summary) =
+            plan_report(&scene, &traj, &["--policy", policy.to_str().unwrap()], None);
         let source = report["source"].as_str().unwrap();
         let tried: Vec<&str> = report["tried"]
             .as_array()
@@ -305,24 +315,8 @@ fn from_the_repository_root_plan_loads_the_shipped_policy_by_default() {
     let scene = repo("scenes/ur10/ur10_table_medium_demo.json");
     let role = |extra: &[&str]| -> String {
         let traj = dir.join(format!("{}.traj.json", extra.len()));
-        let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
-            .current_dir(repo(""))
-            .args([
-                "plan",
-                scene.to_str().unwrap(),
-                "-o",
-                traj.to_str().unwrap(),
-            ])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
-        t["report"]["policy"].as_str().unwrap().to_string()
+        let (report, _) = plan_report(&scene, &traj, extra, Some(&repo("")));
+        report["policy"].as_str().unwrap().to_string()
     };
     assert!(repo("scenes/policies/ur10/policy.safetensors").exists());
     assert_ne!(role(&[]), "absent");
@@ -335,28 +329,13 @@ fn from_the_repository_root_plan_loads_the_shipped_policy_by_default() {
 fn the_report_says_the_policy_was_skipped_on_a_robot_it_does_not_fit() {
     let dir = temp_dir("skipped-policy");
     let traj = dir.join("ur5.traj.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_prophet"))
-        .current_dir(repo(""))
-        .args([
-            "plan",
-            repo("scenes/ur5/ur5_wall_roof.json").to_str().unwrap(),
-            "-o",
-            traj.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let t: Value = serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
-    assert_eq!(t["report"]["policy"], "skipped");
-    assert!(t["report"]["tried"]
+    let scene = repo("scenes/ur5/ur5_wall_roof.json");
+    let (report, summary) = plan_report(&scene, &traj, &[], Some(&repo("")));
+    assert_eq!(report["policy"], "skipped");
+    assert!(report["tried"]
         .as_array()
         .unwrap()
         .iter()
         .any(|s| s == "policy"));
-    let summary = String::from_utf8_lossy(&out.stderr);
     assert!(summary.contains("does not fit this robot"), "{summary}");
 }
