@@ -102,12 +102,6 @@ pub(crate) struct Scratch {
     /// callers that place bodies themselves (`segment.rs`) keep it up to date. Only the self
     /// pairs' GJK starting simplices depend on it (their iteration counts, not their results).
     pub q: Vec<f64>,
-    pub speed_a: Vec<f64>,
-    pub speed_b: Vec<f64>,
-    pub speed_static: Vec<f64>,
-    /// The capsule terms `A2`, `B2` of the motion bound (`segment.rs`).
-    pub speed_a2: Vec<f64>,
-    pub speed_b2: Vec<f64>,
 }
 
 impl Scratch {
@@ -121,11 +115,6 @@ impl Scratch {
             jac_a: Matrix6xX::zeros(0),
             jac_b: Matrix6xX::zeros(0),
             q: Vec::new(),
-            speed_a: Vec::new(),
-            speed_b: Vec::new(),
-            speed_static: Vec::new(),
-            speed_a2: Vec::new(),
-            speed_b2: Vec::new(),
         }
     }
 
@@ -136,15 +125,10 @@ impl Scratch {
             self.jac_b = Matrix6xX::zeros(dof);
             self.q = vec![0.0; dof];
         }
-        if self.poses.len() != bodies || self.speed_a.len() != bodies * (dof + 1) {
+        if self.poses.len() != bodies {
             self.poses = vec![Pose::IDENTITY; bodies];
             self.aabbs = vec![Aabb::new_invalid(); bodies];
             self.caps = vec![(Vector::ZERO, Vector::ZERO); bodies];
-            self.speed_a = vec![0.0; bodies * (dof + 1)];
-            self.speed_b = vec![0.0; bodies * (dof + 1)];
-            self.speed_static = vec![0.0; bodies * (dof + 1)];
-            self.speed_a2 = vec![0.0; bodies * (dof + 1)];
-            self.speed_b2 = vec![0.0; bodies * (dof + 1)];
         }
     }
 }
