@@ -3,11 +3,13 @@
 //! it may start before the server; when no server is connected, or the server goes away before
 //! answering (a restart), it sends the request again until the timeout.
 
+use std::mem::MaybeUninit;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use iceoryx2::port::client::Client as Port;
 use iceoryx2::prelude::{ipc, NodeBuilder};
+use iceoryx2::request_mut_uninit::RequestMutUninit;
 use serde_json::{json, Value};
 
 use crate::backoff::{Backoff, BackoffSettings};
@@ -18,6 +20,9 @@ use crate::messages::{
 use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
 
 type Svc = ipc::Service;
+
+/// A request sample loaned from the client port, not yet written.
+type Loan = RequestMutUninit<Svc, MaybeUninit<Request>, (), Response, ()>;
 
 /// Settings of a [`Client`].
 #[derive(Debug, Clone, PartialEq)]
@@ -244,6 +249,11 @@ pub struct Client {
     /// (`malloc_consolidate`), which took a few microseconds off the round trip after an
     /// in-process plan (docs/PERFORMANCE.md, service section).
     spare: Vec<TrajectoryPoint>,
+    /// The sample the next request is written into, loaned while this one waited for its
+    /// answer: a loan is bookkeeping in shared memory that the server's side also touches
+    /// (about 0.3 us here, twice that when the host places the two cores far apart), and it
+    /// would otherwise come between the caller and the send.
+    next: Option<Loan>,
 }
 
 impl std::fmt::Debug for Client {
@@ -277,6 +287,7 @@ impl Client {
             _service: service,
             node,
             spare: Vec::new(),
+            next: None,
         })
     }
 
@@ -329,10 +340,13 @@ impl Client {
         let deadline = start + self.settings.timeout;
         let mut server_seen = false;
         loop {
-            let loaned = self.port.loan_uninit().map_err(|e| ClientError::Send {
-                id,
-                message: format!("{e:?}"),
-            })?;
+            let loaned = match self.next.take() {
+                Some(l) => l,
+                None => self.port.loan_uninit().map_err(|e| ClientError::Send {
+                    id,
+                    message: format!("{e:?}"),
+                })?,
+            };
             let pending = loaned
                 .write_payload(*request)
                 .send()
@@ -344,6 +358,11 @@ impl Client {
                 server_seen = true;
                 if self.spare.capacity() < POINTS_PER_CHUNK {
                     self.spare = Vec::with_capacity(POINTS_PER_CHUNK);
+                }
+                // A failed loan is only a missed head start: the next call loans again and
+                // reports the error then.
+                if self.next.is_none() {
+                    self.next = self.port.loan_uninit().ok();
                 }
                 let mut backoff = Backoff::new(self.settings.backoff);
                 let mut answer: Option<Assembly> = None;
