@@ -4,6 +4,7 @@
 //! answering (a restart), it sends the request again until the timeout.
 
 use std::mem::MaybeUninit;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
@@ -14,7 +15,7 @@ use serde_json::{json, Value};
 
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::messages::{
-    read_str, GoalFailureKind, Request, RequestKind, Response, Stats, Status, Timings,
+    read_str, GoalFailureKind, NAME_LEN, Request, RequestKind, Response, Stats, Status, Timings,
     TrajectoryPoint, MAX_CHUNKS, MAX_DOF, MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
 };
 use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
@@ -134,7 +135,7 @@ pub struct Reply {
     pub timings: Timings,
     pub stats: Stats,
     pub source: String,
-    pub joint_names: Vec<String>,
+    pub joint_names: Arc<[String]>,
     pub dof: usize,
     pub points: Vec<TrajectoryPoint>,
 }
@@ -162,7 +163,7 @@ pub struct Point<'a> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     pub id: u64,
-    pub joint_names: Vec<String>,
+    pub joint_names: Arc<[String]>,
     /// Joints of the arm: the values of each wire point used (those beyond are 0).
     pub dof: usize,
     pub points: Vec<TrajectoryPoint>,
@@ -215,7 +216,7 @@ impl Trajectory {
         let t = &self.timings;
         json!({
             "format": "prophet.trajectory/1",
-            "joint_names": self.joint_names,
+            "joint_names": &*self.joint_names,
             "points": self.iter().map(|p| json!({
                 "positions": p.positions, "velocities": p.velocities,
                 "accelerations": p.accelerations, "time_from_start": p.time_from_start}))
@@ -254,6 +255,7 @@ pub struct Client {
     /// (about 0.3 us here, twice that when the host places the two cores far apart), and it
     /// would otherwise come between the caller and the send.
     next: Option<Loan>,
+    names: JointNames,
 }
 
 impl std::fmt::Debug for Client {
@@ -288,6 +290,7 @@ impl Client {
             node,
             spare: Vec::new(),
             next: None,
+            names: JointNames::default(),
         })
     }
 
@@ -377,7 +380,7 @@ impl Client {
                         let r: &Response = resp.payload();
                         let done = match &mut answer {
                             None => {
-                                let a = Assembly::first(id, r, &mut self.spare)?;
+                                let a = Assembly::first(id, r, &mut self.spare, &mut self.names)?;
                                 let done = a.is_complete();
                                 answer = Some(a);
                                 done
@@ -433,6 +436,27 @@ fn protocol(id: u64, message: impl Into<String>) -> ClientError {
 
 /// An answer being reassembled from its chunks (header fields from the first chunk that
 /// arrived; every chunk repeats them).
+/// The joint names of the last answer, as they came over the wire and as strings: every answer
+/// of a server repeats the same names, which are then shared rather than allocated again.
+#[derive(Debug, Default)]
+struct JointNames {
+    wire: Vec<[u8; NAME_LEN]>,
+    names: Arc<[String]>,
+}
+
+impl JointNames {
+    fn of(&mut self, wire: &[[u8; NAME_LEN]]) -> Arc<[String]> {
+        if self.wire.as_slice() != wire {
+            self.wire = wire.to_vec();
+            self.names = wire
+                .iter()
+                .map(|n| read_str(n).unwrap_or("").to_string())
+                .collect();
+        }
+        Arc::clone(&self.names)
+    }
+}
+
 struct Assembly {
     reply: Reply,
     chunk_count: usize,
@@ -440,6 +464,8 @@ struct Assembly {
     seen: u32,
     received: usize,
     points_received: usize,
+    /// Points of the whole answer (`reply.points` grows to it as chunks arrive).
+    total: usize,
 }
 
 impl Assembly {
@@ -449,6 +475,7 @@ impl Assembly {
         id: u64,
         r: &Response,
         spare: &mut Vec<TrajectoryPoint>,
+        names: &mut JointNames,
     ) -> Result<Assembly, ClientError> {
         check_chunk(id, r)?;
         let n = r.point_count as usize;
@@ -457,7 +484,6 @@ impl Assembly {
         } else {
             let mut points = std::mem::take(spare);
             points.clear();
-            points.resize(n, TrajectoryPoint::ZERO);
             points
         };
         let status = Status::from_u32(r.status)
@@ -477,10 +503,7 @@ impl Assembly {
                 timings: r.timings,
                 stats: r.stats,
                 source: read_str(&r.source).unwrap_or("").to_string(),
-                joint_names: r.joint_names[..dof]
-                    .iter()
-                    .map(|n| read_str(n).unwrap_or("").to_string())
-                    .collect(),
+                joint_names: names.of(&r.joint_names[..dof]),
                 dof,
                 points,
             },
@@ -488,6 +511,7 @@ impl Assembly {
             seen: 0,
             received: 0,
             points_received: 0,
+            total: n,
         };
         a.add(id, r)?;
         Ok(a)
@@ -502,9 +526,9 @@ impl Assembly {
             r.chunk_points as usize,
         );
         if r.chunk_count as usize != self.chunk_count
-            || r.point_count as usize != self.reply.points.len()
+            || r.point_count as usize != self.total
             || self.seen & (1 << index) != 0
-            || first + n > self.reply.points.len()
+            || first + n > self.total
         {
             return Err(protocol(
                 id,
@@ -514,15 +538,21 @@ impl Assembly {
         self.seen |= 1 << index;
         self.received += 1;
         self.points_received += n;
-        self.reply.points[first..first + n].copy_from_slice(&r.points[..n]);
-        if self.is_complete() && self.points_received != self.reply.points.len() {
+        // Chunks come in order, so each one is appended (no zeroed buffer to copy over);
+        // one that comes early leaves a zeroed gap that its predecessors fill.
+        let (points, chunk) = (&mut self.reply.points, &r.points[..n]);
+        if points.len() < first {
+            points.resize(first, TrajectoryPoint::ZERO);
+        }
+        let overlap = (points.len() - first).min(n);
+        points[first..first + overlap].copy_from_slice(&chunk[..overlap]);
+        points.extend_from_slice(&chunk[overlap..]);
+        if self.is_complete()
+            && (self.points_received != self.total || self.reply.points.len() != self.total)
+        {
             return Err(protocol(
                 id,
-                format!(
-                    "{} points of {}",
-                    self.points_received,
-                    self.reply.points.len()
-                ),
+                format!("{} points of {}", self.points_received, self.total),
             ));
         }
         Ok(self.is_complete())
@@ -558,4 +588,92 @@ fn check_chunk(id: u64, r: &Response) -> Result<(), ClientError> {
         return Err(protocol(id, "dof or points beyond capacity"));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Chunk `index` of an answer of `total` points whose point `i` has time `i`, as a server
+    /// sends it.
+    fn chunk(total: usize, index: usize) -> Box<Response> {
+        let mut r = Box::<Response>::default();
+        r.id = 7;
+        r.dof = 2;
+        r.joint_names[0] = crate::messages::fixed_str("a");
+        r.joint_names[1] = crate::messages::fixed_str("b");
+        r.point_count = total as u32;
+        r.chunk_count = total.div_ceil(POINTS_PER_CHUNK) as u16;
+        r.chunk_index = index as u16;
+        let first = index * POINTS_PER_CHUNK;
+        let n = (total - first).min(POINTS_PER_CHUNK);
+        r.first_point = first as u32;
+        r.chunk_points = n as u32;
+        for (k, p) in r.points[..n].iter_mut().enumerate() {
+            p.time_from_start = (first + k) as f64;
+            p.positions[0] = (first + k) as f64 * 0.5;
+        }
+        r
+    }
+
+    fn assemble(total: usize, order: &[usize]) -> Result<Reply, ClientError> {
+        let (mut spare, mut names) = (Vec::new(), JointNames::default());
+        let mut a: Option<Assembly> = None;
+        for &index in order {
+            let r = chunk(total, index);
+            let done = match &mut a {
+                None => {
+                    let first = Assembly::first(7, &r, &mut spare, &mut names)?;
+                    let done = first.is_complete();
+                    a = Some(first);
+                    done
+                }
+                Some(a) => a.add(7, &r)?,
+            };
+            if done {
+                return Ok(a.take().unwrap().finish());
+            }
+        }
+        Err(protocol(7, "incomplete"))
+    }
+
+    #[test]
+    fn chunks_in_any_order_give_every_point_in_its_place() {
+        let total = 3 * POINTS_PER_CHUNK + 5;
+        for order in [
+            [0, 1, 2, 3],
+            [3, 2, 1, 0],
+            [2, 0, 3, 1],
+            [1, 3, 0, 2],
+        ] {
+            let reply = assemble(total, &order).unwrap();
+            assert_eq!(reply.points.len(), total, "{order:?}");
+            for (i, p) in reply.points.iter().enumerate() {
+                assert_eq!(p.time_from_start, i as f64, "{order:?}");
+                assert_eq!(p.positions[0], i as f64 * 0.5, "{order:?}");
+            }
+            assert_eq!(&*reply.joint_names, ["a", "b"]);
+        }
+    }
+
+    #[test]
+    fn a_repeated_chunk_is_a_protocol_error() {
+        let total = 2 * POINTS_PER_CHUNK;
+        assert!(matches!(
+            assemble(total, &[1, 1, 0]),
+            Err(ClientError::Protocol { .. })
+        ));
+    }
+
+    #[test]
+    fn joint_names_are_shared_while_they_stay_the_same_and_read_again_when_they_change() {
+        let mut names = JointNames::default();
+        let wire = |a: &str| [crate::messages::fixed_str(a), crate::messages::fixed_str("b")];
+        let first = names.of(&wire("a"));
+        let again = names.of(&wire("a"));
+        assert!(Arc::ptr_eq(&first, &again));
+        let other = names.of(&wire("c"));
+        assert_eq!(&*other, ["c", "b"]);
+        assert_eq!(&*names.of(&wire("c")[..1]), ["c"]);
+    }
 }
