@@ -15,8 +15,8 @@ use serde_json::{json, Value};
 
 use crate::backoff::{Backoff, BackoffSettings};
 use crate::messages::{
-    read_str, GoalFailureKind, NAME_LEN, Request, RequestKind, Response, Stats, Status, Timings,
-    TrajectoryPoint, MAX_CHUNKS, MAX_DOF, MAX_POINTS, POINTS_PER_CHUNK, PROTOCOL_VERSION,
+    read_str, GoalFailureKind, Request, RequestKind, Response, Stats, Status, Timings,
+    TrajectoryPoint, MAX_CHUNKS, MAX_DOF, MAX_POINTS, NAME_LEN, POINTS_PER_CHUNK, PROTOCOL_VERSION,
 };
 use crate::service::{open_or_create, PlanService, ServiceError, DEFAULT_SERVICE};
 
@@ -640,12 +640,7 @@ mod tests {
     #[test]
     fn chunks_in_any_order_give_every_point_in_its_place() {
         let total = 3 * POINTS_PER_CHUNK + 5;
-        for order in [
-            [0, 1, 2, 3],
-            [3, 2, 1, 0],
-            [2, 0, 3, 1],
-            [1, 3, 0, 2],
-        ] {
+        for order in [[0, 1, 2, 3], [3, 2, 1, 0], [2, 0, 3, 1], [1, 3, 0, 2]] {
             let reply = assemble(total, &order).unwrap();
             assert_eq!(reply.points.len(), total, "{order:?}");
             for (i, p) in reply.points.iter().enumerate() {
@@ -668,7 +663,12 @@ mod tests {
     #[test]
     fn joint_names_are_shared_while_they_stay_the_same_and_read_again_when_they_change() {
         let mut names = JointNames::default();
-        let wire = |a: &str| [crate::messages::fixed_str(a), crate::messages::fixed_str("b")];
+        let wire = |a: &str| {
+            [
+                crate::messages::fixed_str(a),
+                crate::messages::fixed_str("b"),
+            ]
+        };
         let first = names.of(&wire("a"));
         let again = names.of(&wire("a"));
         assert!(Arc::ptr_eq(&first, &again));

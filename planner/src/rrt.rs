@@ -278,7 +278,8 @@ mod tests {
             (&self.lo, &self.hi)
         }
         fn is_valid(&self, q: &[f64]) -> bool {
-            !((q[0] - 0.5).abs() < 0.01 && !(0.45..=0.55).contains(&q[1]))
+            let in_wall = (q[0] - 0.5).abs() < 0.01 && !(0.45..=0.55).contains(&q[1]);
+            !in_wall
         }
         fn segment_is_valid(&self, a: &[f64], b: &[f64]) -> bool {
             // Sweep of the wall slab |x - 0.5| < 0.01 along the segment, exactly.
@@ -350,7 +351,7 @@ mod tests {
             &w,
             &[0.1, 0.1],
             &goals,
-            &[branch.clone()],
+            std::slice::from_ref(&branch),
             &settings,
             deadline,
         ) {

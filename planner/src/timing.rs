@@ -168,7 +168,8 @@ fn build_path(waypoints: &[DVector<f64>], blend_tolerance: f64) -> (Vec<Piece>, 
         return (pieces, corner_at_start);
     }
     // Blend of each interior waypoint: (arc start point, arc, arc end point) or None.
-    let mut blends: Vec<Option<(DVector<f64>, Piece, DVector<f64>)>> = vec![None; n];
+    type Blend = (DVector<f64>, Piece, DVector<f64>);
+    let mut blends: Vec<Option<Blend>> = vec![None; n];
     for i in 1..n - 1 {
         let (a, b, c) = (&waypoints[i - 1], &waypoints[i], &waypoints[i + 1]);
         let (l1, l2) = ((b - a).norm(), (c - b).norm());

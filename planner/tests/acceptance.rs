@@ -432,7 +432,6 @@ impl DenseModel {
                 t = next;
             }
         }
-        drop(evaluate);
         Ok((min, evaluations))
     }
 }

@@ -249,9 +249,9 @@ fn the_policy_rollout_follows_the_policy_and_ends_exactly_on_a_candidate() {
             .filter(|&i| cands[i].goal == first_goal)
             .collect();
         let goal_q: Vec<Vec<f64>> = goal_indices.iter().map(|&i| cands[i].q.clone()).collect();
-        let reference = reference_rollout(&world, &scene.start, &goal_q);
+        let reference = reference_rollout(world, &scene.start, &goal_q);
         let got = source
-            .rollout_path(&ctx, &scene.start, &cands, far_deadline())
+            .rollout_path(&ctx, &scene.start, cands, far_deadline())
             .map(|(path, candidate)| prophet_planner::pipeline::FoundPath {
                 path,
                 candidate,
@@ -380,14 +380,14 @@ fn the_policy_source_hands_over_a_certified_shortcut_of_its_rollout_ending_on_th
         });
         let (scene, world, cands) = (&p.scene, &p.world, &p.cands);
         let ctx = p.ctx(&settings);
-        let raw = source.rollout_path(&ctx, &scene.start, &cands, far_deadline());
-        let found = source.find(&ctx, &scene.start, &cands, far_deadline());
+        let raw = source.rollout_path(&ctx, &scene.start, cands, far_deadline());
+        let found = source.find(&ctx, &scene.start, cands, far_deadline());
         let (Some((raw, candidate)), Some(f)) = (raw, found) else {
             continue;
         };
         assert_eq!(f.candidate, candidate, "scene {index}: the same candidate");
         assert!(!f.repaired);
-        if every_segment_safe(&world, &raw, scene.clearance) {
+        if every_segment_safe(world, &raw, scene.clearance) {
             assert!(
                 f.certified,
                 "scene {index}: a safe rollout is always shortcut"
@@ -400,14 +400,14 @@ fn the_policy_source_hands_over_a_certified_shortcut_of_its_rollout_ending_on_th
         assert_eq!(f.path.last().unwrap(), &cands[candidate].q);
         if f.certified {
             // Every segment safe (it may skip steps of the rollout that are not).
-            assert!(every_segment_safe(&world, &f.path, scene.clearance));
+            assert!(every_segment_safe(world, &f.path, scene.clearance));
             if f.path.len() < raw.len() {
                 shortened += 1;
             }
         } else {
             // Some step of the rollout that the shortcut could not skip is not certified: it
             // is kept as it is (for the repair), and every other segment is safe.
-            assert!(!every_segment_safe(&world, &raw, scene.clearance));
+            assert!(!every_segment_safe(world, &raw, scene.clearance));
             let mut unsafe_steps = 0;
             for (k, w) in f.path.windows(2).enumerate() {
                 if !world
@@ -436,8 +436,8 @@ fn goal_connect_ends_the_rollout_on_a_certified_segment_to_a_candidate() {
         let p = Problem::of(table_scene(index));
         let (scene, world, cands) = (&p.scene, &p.world, &p.cands);
         let ctx = p.ctx(&settings);
-        let plain = seeking_source(0).rollout_path(&ctx, &scene.start, &cands, far_deadline());
-        let with = seeking_source(3).rollout_path(&ctx, &scene.start, &cands, far_deadline());
+        let plain = seeking_source(0).rollout_path(&ctx, &scene.start, cands, far_deadline());
+        let with = seeking_source(3).rollout_path(&ctx, &scene.start, cands, far_deadline());
         let (Some((plain, _)), Some((with, candidate))) = (plain, with) else {
             continue;
         };

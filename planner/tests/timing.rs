@@ -122,6 +122,7 @@ fn random_paths_respect_every_limit_at_every_sample_and_stay_near_the_polyline()
                     "case {case}: sample spacing {h}"
                 );
                 // Continuous velocity: it changes no faster than the acceleration limit allows.
+                #[allow(clippy::needless_range_loop)] // j names the joint in the message
                 for j in 0..dof {
                     assert!(
                         (q.velocities[j] - p.velocities[j]).abs()

@@ -406,7 +406,9 @@ impl Actor {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let read = |name: &str| -> Result<Option<(Vec<usize>, Vec<f32>)>, InferenceError> {
+        /// A tensor's shape and values.
+        type Tensor = (Vec<usize>, Vec<f32>);
+        let read = |name: &str| -> Result<Option<Tensor>, InferenceError> {
             let view = match file.tensor(name) {
                 Ok(v) => v,
                 Err(_) => return Ok(None),

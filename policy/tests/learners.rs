@@ -197,6 +197,7 @@ fn sac_log_density_is_the_tanh_squashed_gaussian_density() {
     let log_std = values(&tch::nn::Module::forward(&actor.log_std, &features));
     let action = values(&sample.action);
     let log_prob = values(&sample.log_prob);
+    #[allow(clippy::needless_range_loop)] // row and k index the flat batch
     for row in 0..2 {
         let mut expected = 0.0f64;
         for k in 0..2 {

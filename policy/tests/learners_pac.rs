@@ -404,6 +404,8 @@ fn pac_settings_validation_names_the_bad_setting() {
         ),
     ] {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
+        // `Pac` holds networks and has no Debug, so not `expect_err`.
+        #[allow(clippy::err_expect)]
         let err = Pac::new(Algo::Td3, 4, 2, &small(), settings, &mut rng)
             .err()
             .expect(name);

@@ -214,7 +214,9 @@ pub fn allowed_link_pairs(
     bodies: &[RobotBody],
     settings: &SelfCollisionSettings,
 ) -> Arc<HashSet<(usize, usize)>> {
-    static CACHE: OnceLock<Mutex<HashMap<u64, Arc<HashSet<(usize, usize)>>>>> = OnceLock::new();
+    /// The allowed pairs by a hash of the robot and the sampling settings.
+    type ByRobot = HashMap<u64, Arc<HashSet<(usize, usize)>>>;
+    static CACHE: OnceLock<Mutex<ByRobot>> = OnceLock::new();
     let mut h = DefaultHasher::new();
     urdf_text.hash(&mut h);
     chain.base().hash(&mut h);

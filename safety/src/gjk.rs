@@ -152,11 +152,11 @@ pub(crate) fn distance_below<S1: SupportMap + ?Sized, S2: SupportMap + ?Sized>(
     cutoff: f64,
     below: f64,
     dir0: Vector,
-    mut warm: Option<&mut WarmStart>,
+    warm: Option<&mut WarmStart>,
 ) -> Outcome {
     let out = run(rot12, t12, s1, s2, cutoff, below, dir0, warm.as_deref());
     let (outcome, simplex, len) = out;
-    if let Some(w) = warm.as_deref_mut() {
+    if let Some(w) = warm {
         match outcome {
             Outcome::Unresolved => w.len = 0,
             _ => w.store(&simplex[..len]),

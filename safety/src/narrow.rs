@@ -104,7 +104,7 @@ fn start_cell(dir: Vector) -> Option<usize> {
 /// A direction on cube face `face` (as in [`start_cell`]) at face coordinates `(u, v)`, as
 /// `(major axis, sign, u axis, v axis)` indices.
 fn face_axes(face: usize) -> (usize, f64, usize, usize) {
-    let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if face.is_multiple_of(2) { 1.0 } else { -1.0 };
     match face / 2 {
         0 => (0, sign, 1, 2),
         1 => (1, sign, 0, 2),
@@ -148,7 +148,9 @@ fn meets_box(
 /// Cube-map hulls already built in this process, by their input points (robot links are the
 /// same in every world): at most [`HULL_CACHE`] of them.
 fn shared_hull(poly: &ConvexPolyhedron) -> Arc<Hull> {
-    static CACHE: OnceLock<Mutex<Vec<(Vec<Vector>, Arc<Hull>)>>> = OnceLock::new();
+    /// Each hull with the points it was built from.
+    type Hulls = Vec<(Vec<Vector>, Arc<Hull>)>;
+    static CACHE: OnceLock<Mutex<Hulls>> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
     let points = poly.points();
     if let Ok(c) = cache.lock() {

@@ -186,9 +186,10 @@ fn active_pairs_include_the_closest_pair_with_the_same_gradient() {
                 .iter()
                 .find(|p| (p.witness.distance - w.distance).abs() < 1e-12)
                 .expect("closest pair is active");
-            for k in 0..g.len() {
-                assert!((p.gradient[k] - g[k]).abs() < 1e-9);
+            for (pk, gk) in p.gradient.iter().zip(g.iter()) {
+                assert!((pk - gk).abs() < 1e-9);
             }
+            assert_eq!(p.gradient.len(), g.len());
         }
     }
 }

@@ -192,9 +192,12 @@ const NON_FINITE: [&str; 10] = [
     "-2.5E400",
 ];
 
+/// A field's path and how to put the marker there.
+type Corruption = (&'static str, fn(&mut Value));
+
 #[test]
 fn a_non_finite_number_in_a_scene_names_the_file_the_field_its_line_and_column() {
-    let fields: [(&str, fn(&mut Value)); 6] = [
+    let fields: [Corruption; 6] = [
         ("obstacles[2].sphere.radius", |v| {
             v["obstacles"][2]["sphere"]["radius"] = json!(MARKER)
         }),
@@ -312,7 +315,7 @@ fn trajectory_with(set: impl Fn(&mut Value)) -> Value {
 
 #[test]
 fn a_non_finite_number_in_a_trajectory_names_the_file_the_field_its_line_and_column() {
-    let fields: [(&str, fn(&mut Value)); 3] = [
+    let fields: [Corruption; 3] = [
         ("points[1].positions[0]", |v| {
             v["points"][1]["positions"][0] = json!(MARKER)
         }),

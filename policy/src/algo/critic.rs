@@ -96,7 +96,11 @@ impl Critics {
                     Some(m) => sq * m,
                     None => sq,
                 };
-                loss = loss + sq.mean(Kind::Float) * t.weight;
+                // Not `+=`: tch's AddAssign adds in place, into a tensor the graph still needs.
+                #[allow(clippy::assign_op_pattern)]
+                {
+                    loss = loss + sq.mean(Kind::Float) * t.weight;
+                }
             }
         }
         self.opt.backward_step(&loss);

@@ -164,7 +164,7 @@ impl ActorCritic for Deterministic {
 
     fn actor_step(&mut self, batch: &BatchTensors, _rng: &mut ChaCha8Rng) -> Option<f64> {
         self.critic_updates += 1;
-        if self.critic_updates % self.policy_delay() != 0 {
+        if !self.critic_updates.is_multiple_of(self.policy_delay()) {
             return None;
         }
         if self.critic_updates <= self.settings.actor_burn_in {

@@ -301,7 +301,7 @@ impl Learner for Pac {
         let actor_loss = self.original.actor_step(&batch, rng);
         let mut policy_updates = u32::from(actor_loss.is_some());
         self.updates += 1;
-        if self.updates % self.settings.prophet_every == 0 {
+        if self.updates.is_multiple_of(self.settings.prophet_every) {
             critic_step(
                 self.prophet.as_mut(),
                 &batch,

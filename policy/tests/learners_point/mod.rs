@@ -74,9 +74,8 @@ impl Environment for PointReach {
     }
 
     fn step(&mut self, action: &[f32]) -> Step {
-        for i in 0..2 {
-            let a = action[i].clamp(-1.0, 1.0);
-            self.position[i] = (self.position[i] + MAX_MOVE * a).clamp(-EXTENT, EXTENT);
+        for (p, a) in self.position.iter_mut().zip(action) {
+            *p = (*p + MAX_MOVE * a.clamp(-1.0, 1.0)).clamp(-EXTENT, EXTENT);
         }
         self.steps += 1;
         let distance = self.distance();

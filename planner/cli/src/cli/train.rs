@@ -586,7 +586,7 @@ mod with_libtorch {
                     "evaluation"
                 );
             }
-            if p.step % 100 == 0 || p.evaluation.is_some() {
+            if p.step.is_multiple_of(100) || p.evaluation.is_some() {
                 bar.set_position(p.step);
                 let eval = last_eval.map_or("-".to_owned(), |s| format!("{:.0} %", 100.0 * s));
                 bar.set_message(format!(
