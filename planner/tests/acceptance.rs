@@ -762,16 +762,22 @@ fn with_the_shipped_policy_the_same_bar_holds() {
     acceptance(Some(&policy));
 }
 
-/// Scenes of robots the policy was not trained on (scenes/panda, scenes/ur5, scenes/lift_arm; a
-/// 7-joint arm, a 6-joint arm with the UR10's joints but other lengths, and a synthetic 7-joint
-/// arm on a prismatic lift whose collision geometry is URDF boxes, cylinders and spheres),
+/// Scenes of robots the policy was not trained on (scenes/panda, scenes/ur5, scenes/lift_arm,
+/// scenes/fetch; a 7-joint arm, a 6-joint arm with the UR10's joints but other lengths, a
+/// synthetic 7-joint arm on a prismatic lift whose collision geometry is URDF boxes, cylinders
+/// and spheres, and Fetch's 8-joint torso and arm, with its meshes and as 112 spheres),
 /// planned with the shipped UR10 policy plugged in: every one solved, and every promise above
 /// checked by the same independent dense check, built from each robot's own URDF.
 #[test]
 fn scenes_of_other_robots_are_solved_safely_with_the_ur10_policy_plugged_in() {
     let policy = PolicySource::load(&repo().join("scenes/policies/ur10")).expect("shipped policy");
     let mut problems = Vec::new();
-    for dir in ["scenes/panda", "scenes/ur5", "scenes/lift_arm"] {
+    for dir in [
+        "scenes/panda",
+        "scenes/ur5",
+        "scenes/lift_arm",
+        "scenes/fetch",
+    ] {
         let mut files: Vec<PathBuf> = std::fs::read_dir(repo().join(dir))
             .unwrap()
             .map(|e| e.unwrap().path())
@@ -789,8 +795,8 @@ fn scenes_of_other_robots_are_solved_safely_with_the_ur10_policy_plugged_in() {
         }
     }
     assert!(
-        problems.len() >= 11,
-        "the shipped Panda, UR5 and lift-arm scenes are there"
+        problems.len() >= 14,
+        "the shipped Panda, UR5, lift-arm and Fetch scenes are there"
     );
     let tally = Mutex::new(Tally::default());
     for problem in &problems {
