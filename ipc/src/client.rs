@@ -255,6 +255,7 @@ pub struct Client {
     /// (about 0.3 us here, twice that when the host places the two cores far apart), and it
     /// would otherwise come between the caller and the send.
     next: Option<Loan>,
+    /// The last answer's joint names, shared with the next answers that repeat them.
     names: JointNames,
 }
 
@@ -434,8 +435,6 @@ fn protocol(id: u64, message: impl Into<String>) -> ClientError {
     }
 }
 
-/// An answer being reassembled from its chunks (header fields from the first chunk that
-/// arrived; every chunk repeats them).
 /// The joint names of the last answer, as they came over the wire and as strings: every answer
 /// of a server repeats the same names, which are then shared rather than allocated again.
 #[derive(Debug, Default)]
@@ -457,6 +456,8 @@ impl JointNames {
     }
 }
 
+/// An answer being reassembled from its chunks (header fields from the first chunk that
+/// arrived; every chunk repeats them).
 struct Assembly {
     reply: Reply,
     chunk_count: usize,
