@@ -379,17 +379,10 @@ impl Client {
                     })? {
                         progressed = true;
                         let r: &Response = resp.payload();
-                        let done = match &mut answer {
-                            None => {
-                                let a = Assembly::first(id, r, &mut self.spare, &mut self.names)?;
-                                let done = a.is_complete();
-                                answer = Some(a);
-                                done
-                            }
-                            Some(a) => a.add(id, r)?,
-                        };
-                        if done {
-                            return Ok(answer.take().expect("assembled").finish());
+                        let chunk =
+                            Assembly::feed(&mut answer, id, r, &mut self.spare, &mut self.names);
+                        if let Some(reply) = chunk? {
+                            return Ok(reply);
                         }
                     }
                     if progressed {
@@ -470,6 +463,31 @@ struct Assembly {
 }
 
 impl Assembly {
+    /// Adds chunk `r` to the answer being assembled (started by the first chunk that
+    /// arrives); the whole answer once its last chunk is in.
+    fn feed(
+        answer: &mut Option<Assembly>,
+        id: u64,
+        r: &Response,
+        spare: &mut Vec<TrajectoryPoint>,
+        names: &mut JointNames,
+    ) -> Result<Option<Reply>, ClientError> {
+        let done = match answer {
+            None => {
+                let a = Assembly::first(id, r, spare, names)?;
+                let done = a.is_complete();
+                *answer = Some(a);
+                done
+            }
+            Some(a) => a.add(id, r)?,
+        };
+        Ok(if done {
+            answer.take().map(Assembly::finish)
+        } else {
+            None
+        })
+    }
+
     /// The answer started from its first chunk; its points go into `spare` (taken when the
     /// answer has points).
     fn first(
@@ -485,6 +503,8 @@ impl Assembly {
         } else {
             let mut points = std::mem::take(spare);
             points.clear();
+            // One allocation for a long answer, not one per doubling as its chunks come in.
+            points.reserve(n);
             points
         };
         let status = Status::from_u32(r.status)
@@ -619,20 +639,11 @@ mod tests {
 
     fn assemble(total: usize, order: &[usize]) -> Result<Reply, ClientError> {
         let (mut spare, mut names) = (Vec::new(), JointNames::default());
-        let mut a: Option<Assembly> = None;
+        let mut answer: Option<Assembly> = None;
         for &index in order {
             let r = chunk(total, index);
-            let done = match &mut a {
-                None => {
-                    let first = Assembly::first(7, &r, &mut spare, &mut names)?;
-                    let done = first.is_complete();
-                    a = Some(first);
-                    done
-                }
-                Some(a) => a.add(7, &r)?,
-            };
-            if done {
-                return Ok(a.take().unwrap().finish());
+            if let Some(reply) = Assembly::feed(&mut answer, 7, &r, &mut spare, &mut names)? {
+                return Ok(reply);
             }
         }
         Err(protocol(7, "incomplete"))
