@@ -14,49 +14,43 @@ fn include_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("include")
 }
 
+/// `("PROPHET_<NAME>", messages::<NAME>)` for each Rust constant named: the header's macro
+/// names are the Rust names with the prefix.
+macro_rules! wire_constants {
+    ($($name:ident),* $(,)?) => {
+        vec![$((concat!("PROPHET_", stringify!($name)).to_string(), messages::$name as u64)),*]
+    };
+}
+
 /// (macro, value) of every constant the header defines, from the Rust side.
 fn constants() -> Vec<(String, u64)> {
-    let mut c: Vec<(String, u64)> = vec![
-        (
-            "PROPHET_PROTOCOL_VERSION".into(),
-            messages::PROTOCOL_VERSION as u64,
-        ),
-        ("PROPHET_MAX_DOF".into(), messages::MAX_DOF as u64),
-        ("PROPHET_MAX_GOALS".into(), messages::MAX_GOALS as u64),
-        ("PROPHET_MAX_UPDATES".into(), messages::MAX_UPDATES as u64),
-        ("PROPHET_NAME_LEN".into(), messages::NAME_LEN as u64),
-        ("PROPHET_KIND_LEN".into(), messages::KIND_LEN as u64),
-        ("PROPHET_DETAIL_LEN".into(), messages::DETAIL_LEN as u64),
-        ("PROPHET_SOURCE_LEN".into(), messages::SOURCE_LEN as u64),
-        (
-            "PROPHET_POINTS_PER_CHUNK".into(),
-            messages::POINTS_PER_CHUNK as u64,
-        ),
-        ("PROPHET_MAX_CHUNKS".into(), messages::MAX_CHUNKS as u64),
-        ("PROPHET_REQUEST_PLAN".into(), RequestKind::Plan as u64),
-        ("PROPHET_REQUEST_UPDATE".into(), RequestKind::Update as u64),
-        ("PROPHET_REQUEST_STATS".into(), RequestKind::Stats as u64),
-        ("PROPHET_GOAL_POSE".into(), messages::GOAL_POSE as u64),
-        ("PROPHET_GOAL_JOINTS".into(), messages::GOAL_JOINTS as u64),
-        ("PROPHET_OP_ADD".into(), messages::OP_ADD as u64),
-        ("PROPHET_OP_MOVE".into(), messages::OP_MOVE as u64),
-        ("PROPHET_OP_REMOVE".into(), messages::OP_REMOVE as u64),
-        ("PROPHET_SHAPE_BOX".into(), messages::SHAPE_BOX as u64),
-        ("PROPHET_SHAPE_SPHERE".into(), messages::SHAPE_SPHERE as u64),
-        (
-            "PROPHET_SHAPE_CYLINDER".into(),
-            messages::SHAPE_CYLINDER as u64,
-        ),
-        (
-            "PROPHET_SHAPE_CAPSULE".into(),
-            messages::SHAPE_CAPSULE as u64,
-        ),
-        (
-            "PROPHET_FLAG_CLEARANCE".into(),
-            messages::FLAG_CLEARANCE as u64,
-        ),
-        ("PROPHET_GOAL_FAILURE_NONE".into(), 0),
+    let mut c = wire_constants![
+        PROTOCOL_VERSION,
+        MAX_DOF,
+        MAX_GOALS,
+        MAX_UPDATES,
+        NAME_LEN,
+        KIND_LEN,
+        DETAIL_LEN,
+        SOURCE_LEN,
+        POINTS_PER_CHUNK,
+        MAX_CHUNKS,
+        GOAL_POSE,
+        GOAL_JOINTS,
+        OP_ADD,
+        OP_MOVE,
+        OP_REMOVE,
+        SHAPE_BOX,
+        SHAPE_SPHERE,
+        SHAPE_CYLINDER,
+        SHAPE_CAPSULE,
+        FLAG_CLEARANCE,
     ];
+    c.push(("PROPHET_GOAL_FAILURE_NONE".into(), 0));
+    for k in [RequestKind::Plan, RequestKind::Update, RequestKind::Stats] {
+        let name = format!("{k:?}").to_ascii_uppercase();
+        c.push((format!("PROPHET_REQUEST_{name}"), k as u64));
+    }
     for s in Status::ALL {
         c.push((
             format!("PROPHET_STATUS_{}", s.kind().to_ascii_uppercase()),
