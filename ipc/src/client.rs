@@ -51,6 +51,7 @@ impl Default for ClientSettings {
             backoff: BackoffSettings {
                 hot: Duration::ZERO,
                 spin: Duration::from_micros(500),
+                burst: BackoffSettings::default().burst,
                 first_sleep: Duration::from_micros(20),
                 max_sleep: Duration::from_micros(200),
             },
