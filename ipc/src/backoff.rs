@@ -153,7 +153,10 @@ mod tests {
         use Step::*;
         // 0: a burst until 3; 3: yield; 5: a new burst until 8; 8: yield; 9: burst until 12.
         assert_eq!(
-            steps(s, &[0, 1, 2, 3, 5, 7, 8, 9, 11, 12, 100, 120, 160, 210, 260]),
+            steps(
+                s,
+                &[0, 1, 2, 3, 5, 7, 8, 9, 11, 12, 100, 120, 160, 210, 260]
+            ),
             [
                 Spin,
                 Spin,
