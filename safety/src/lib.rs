@@ -3,6 +3,7 @@
 mod bounds;
 pub mod certify;
 pub mod clearance;
+mod collada;
 pub mod collision_model;
 pub mod features;
 pub mod generate;

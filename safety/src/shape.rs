@@ -1,5 +1,5 @@
 //! Shapes at the boundary: scene and URDF shapes (URDF conventions) to parry shapes, mesh
-//! loading (STL, OBJ), and the nalgebra <-> glam conversions parry 0.31 needs.
+//! loading (STL, OBJ, COLLADA), and the nalgebra <-> glam conversions parry 0.31 needs.
 //!
 //! # Conventions
 //! URDF and the scene format put the axis of cylinders and capsules along the shape's local z;
@@ -97,7 +97,7 @@ pub enum MeshError {
         format: &'static str,
         message: String,
     },
-    #[error("mesh file {path} has extension {extension:?}; supported: .stl, .obj")]
+    #[error("mesh file {path} has extension {extension:?}; supported: .stl, .obj, .dae")]
     UnsupportedFormat { path: PathBuf, extension: String },
     #[error("mesh file {path} {problem}")]
     Degenerate { path: PathBuf, problem: String },
@@ -115,7 +115,8 @@ impl MeshError {
     }
 }
 
-/// Reads an STL (binary or ASCII) or OBJ file and applies `scale` per axis.
+/// Reads an STL (binary or ASCII), OBJ or COLLADA (`.dae`, see `collada.rs`) file and applies
+/// `scale` per axis.
 pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriangleMesh, MeshError> {
     let extension = path
         .extension()
@@ -179,6 +180,14 @@ pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriangleMesh, MeshError
                 );
             }
             out
+        }
+        "dae" => {
+            let text = std::fs::read_to_string(path).map_err(missing)?;
+            crate::collada::read(&text).map_err(|message| MeshError::Invalid {
+                path: path.to_path_buf(),
+                format: "COLLADA",
+                message,
+            })?
         }
         _ => {
             return Err(MeshError::UnsupportedFormat {
