@@ -339,3 +339,88 @@ fn the_report_says_the_policy_was_skipped_on_a_robot_it_does_not_fit() {
         .any(|s| s == "policy"));
     assert!(summary.contains("does not fit this robot"), "{summary}");
 }
+
+/// The UR5 with its base and wrist-3 collision meshes replaced by `base` and `wrist3` (paths),
+/// the other links' STLs as shipped; written into `dir`, returns a scene of
+/// `scenes/ur5/ur5_table_wall.json` on it.
+fn ur5_with_collision_meshes(dir: &Path, base: &Path, wrist3: &Path) -> PathBuf {
+    let collision = repo("scenes/robots/ur5/meshes/collision/");
+    let urdf = std::fs::read_to_string(repo("scenes/robots/ur5/ur5.urdf"))
+        .unwrap()
+        .replace("meshes/collision/base.stl", base.to_str().unwrap())
+        .replace("meshes/collision/wrist3.stl", wrist3.to_str().unwrap())
+        .replace("meshes/collision/", collision.to_str().unwrap());
+    let urdf_path = dir.join("ur5_collada.urdf");
+    std::fs::write(&urdf_path, &urdf).unwrap();
+    let mut s: Value = serde_json::from_str(
+        &std::fs::read_to_string(repo("scenes/ur5/ur5_table_wall.json")).unwrap(),
+    )
+    .unwrap();
+    s["robot"]["urdf"] = Value::String(urdf_path.display().to_string());
+    let p = dir.join("scene.json");
+    std::fs::write(&p, serde_json::to_string(&s).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn a_robot_with_collada_collision_meshes_plans_and_the_stl_model_certifies_the_trajectory() {
+    let dir = temp_dir("collada");
+    let visual = repo("scenes/robots/ur5/meshes/visual");
+    let scene =
+        ur5_with_collision_meshes(&dir, &visual.join("base.dae"), &visual.join("wrist3.dae"));
+    let urdf = std::fs::read_to_string(dir.join("ur5_collada.urdf")).unwrap();
+    assert_eq!(
+        urdf.matches("wrist3.dae\"").count(),
+        2,
+        "visual and collision"
+    );
+    let traj = dir.join("collada.traj.json");
+    let (report, _) = plan_report(&scene, &traj, &[], None);
+    assert!(report["min_clearance"].as_f64().unwrap() > 0.0, "{report}");
+    // The maker's STL model of the same links (hulls within 0.4 mm of the COLLADA ones:
+    // safety/tests/collada_meshes.rs) finds the trajectory safe too.
+    let shipped = repo("scenes/ur5/ur5_table_wall.json");
+    let (code, out) = prophet(&["check", shipped.to_str().unwrap(), traj.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "safe");
+}
+
+#[test]
+fn a_collada_mesh_prophet_cannot_read_is_a_bad_input_naming_the_file_and_the_element() {
+    let dir = temp_dir("collada-bad");
+    let dae = dir.join("aimed.dae");
+    let text = std::fs::read_to_string(repo("scenes/robots/ur5/meshes/visual/wrist3.dae"))
+        .unwrap()
+        .replacen(
+            "<node id=\"Actor0_001\" name=\"Actor0_001\" type=\"NODE\">",
+            "<node id=\"Actor0_001\" type=\"NODE\"><lookat>0 0 1 0 0 0 0 1 0</lookat>",
+            1,
+        );
+    assert!(text.contains("<lookat>"));
+    std::fs::write(&dae, text).unwrap();
+    let visual = repo("scenes/robots/ur5/meshes/visual");
+    let scene = ur5_with_collision_meshes(&dir, &visual.join("base.dae"), &dae);
+    for cmd in ["plan", "check"] {
+        let mut args = vec![cmd, scene.to_str().unwrap()];
+        let traj = dir.join("none.traj.json");
+        if cmd == "check" {
+            let t = serde_json::json!({
+                "format": "prophet.trajectory/1",
+                "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+                "points": [{"positions": [0.9, -1.57, 1.57, -1.57, -1.57, 0.0]}],
+                "goal_index": 0, "report": {}
+            });
+            std::fs::write(&traj, t.to_string()).unwrap();
+            args.push(traj.to_str().unwrap());
+        }
+        let (code, out) = prophet(&args);
+        assert_eq!(code, 2, "{cmd}: {out}");
+        let v: Value = serde_json::from_str(&out).unwrap();
+        let message = v["error"]["message"].as_str().unwrap();
+        assert!(
+            message.contains("aimed.dae") && message.contains("<lookat>"),
+            "{cmd}: {v}"
+        );
+    }
+}
