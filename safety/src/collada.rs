@@ -18,9 +18,9 @@
 //!
 //! # Refused, with a message naming the element
 //! Skinned or morphed geometry (`<instance_controller>`), `<lookat>` and `<skew>` transforms
-//! above placed geometry (a camera's are no concern), polygons with holes (`<ph>`), strips and fans, index or accessor references out of range,
-//! cycles of node instances. Refusing is safer than a collision shape that silently differs from
-//! the file.
+//! above placed geometry (a camera's are no concern), polygons with holes (`<ph>`), strips and
+//! fans, index or accessor references out of range, cycles of node instances. Refusing is safer
+//! than a collision shape that silently differs from the file.
 //!
 //! Why not the `mesh-loader` crate: its 0.1.13 composes node transforms child-first (a node's
 //! translation is rotated by its children's rotations and is not scaled by the unit), so a
@@ -38,6 +38,9 @@ use crate::shape::TriangleMesh;
 const MAX_DEPTH: usize = 256;
 /// The most triangles a file may place (node instances can multiply a small file's geometry).
 const MAX_TRIANGLES: usize = 20_000_000;
+/// Input offsets are below this (a primitive has a handful of inputs: position, normal, texture
+/// coordinates, colours).
+const MAX_INPUT_OFFSET: usize = 1024;
 
 /// Reads the COLLADA text `text`; the error is a message for [`crate::shape::MeshError`].
 pub(crate) fn read(text: &str) -> Result<TriangleMesh, String> {
@@ -504,11 +507,16 @@ fn uints(node: Node<'_, '_>) -> Result<Vec<u64>, String> {
         .collect()
 }
 
+/// An input's offset in its primitive's index tuples (below [`MAX_INPUT_OFFSET`]).
 fn offset_of(input: &Node<'_, '_>) -> Result<usize, String> {
     match input.attribute("offset") {
         Some(o) => o
             .parse()
-            .map_err(|_| format!("<input offset=\"{o}\"> is not an index")),
+            .ok()
+            .filter(|&o| o < MAX_INPUT_OFFSET)
+            .ok_or_else(|| {
+                format!("<input offset=\"{o}\"> is not an index below {MAX_INPUT_OFFSET}")
+            }),
         None => Ok(0),
     }
 }
@@ -676,7 +684,9 @@ mod tests {
         let numbers = [
             "-1",
             "4294967296",
+            "18446744073709551615",
             "18446744073709551616",
+            "1023",
             "nan",
             "inf",
             "1e308",
@@ -738,6 +748,15 @@ mod tests {
         let place = r##"<node><instance_geometry url="#g"/></node>"##;
         let cases: Vec<(String, &str)> = vec![
             ("<COLLADA><unclosed></COLLADA>".into(), "XML"),
+            (
+                file(
+                    1.0,
+                    &g.replace("offset=\"1\"", "offset=\"18446744073709551615\""),
+                    place,
+                    "",
+                ),
+                "offset=\"18446744073709551615\"> is not an index below 1024",
+            ),
             ("<?xml version=\"1.0\"?><mesh/>".into(), "not <COLLADA>"),
             (file(-1.0, &g, place, ""), "unit meter"),
             (
