@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
+use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::client::Client as Port;
 use iceoryx2::prelude::{ipc, NodeBuilder};
 use iceoryx2::request_mut_uninit::RequestMutUninit;
@@ -24,6 +25,11 @@ type Svc = ipc::Service;
 
 /// A request sample loaned from the client port, not yet written.
 type Loan = RequestMutUninit<Svc, MaybeUninit<Request>, (), Response, ()>;
+/// An answered request and the last sample of its answer, kept until the next request is sent.
+type Answered = (
+    PendingResponse<Svc, Request, (), Response, ()>,
+    iceoryx2::response::Response<Svc, Response, ()>,
+);
 
 /// Settings of a [`Client`].
 #[derive(Debug, Clone, PartialEq)]
@@ -241,6 +247,11 @@ impl Trajectory {
 
 /// A connection to the planning service.
 pub struct Client {
+    /// The last answer's final sample and its request, released just after the next request is
+    /// sent (or with the client): the release is bookkeeping in shared memory that the server's
+    /// side also touches (0.2-0.5 us here), which would otherwise come between the answer and
+    /// the caller. Declared first, so that it is dropped before the port.
+    answered: Option<Answered>,
     settings: ClientSettings,
     port: Port<Svc, Request, (), Response, ()>,
     _service: PlanService<Svc>,
@@ -286,6 +297,7 @@ impl Client {
                 message: format!("{e:?}"),
             })?;
         Ok(Client {
+            answered: None,
             settings,
             port,
             _service: service,
@@ -359,6 +371,8 @@ impl Client {
                     id,
                     message: format!("{e:?}"),
                 })?;
+            // The previous answer's samples, now that this request is on its way.
+            self.answered = None;
             if pending.number_of_server_connections() > 0 {
                 server_seen = true;
                 if self.spare.capacity() < POINTS_PER_CHUNK {
@@ -383,6 +397,7 @@ impl Client {
                         let chunk =
                             Assembly::feed(&mut answer, id, r, &mut self.spare, &mut self.names);
                         if let Some(reply) = chunk? {
+                            self.answered = Some((pending, resp));
                             return Ok(reply);
                         }
                     }
