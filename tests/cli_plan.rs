@@ -68,6 +68,14 @@ fn plan_report(scene: &Path, traj: &Path, extra: &[&str], cwd: Option<&Path>) ->
     (t["report"].clone(), summary)
 }
 
+/// `prophet check SCENE TRAJ` certifies the trajectory: exit 0, status "safe".
+fn assert_certified(scene: &Path, traj: &Path) {
+    let (code, out) = prophet(&["check", scene.to_str().unwrap(), traj.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "safe", "{v}");
+}
+
 /// A scene like the shipped demo with `goals` replaced, written next to the shipped scenes'
 /// robot (the URDF path is relative to the scene file).
 fn scene_with_goals(dir: &Path, goals: &str) -> PathBuf {
@@ -116,10 +124,7 @@ fn plan_writes_a_trajectory_that_check_certifies() {
             .all(|w| w[1] > w[0] && w[1] - w[0] <= 0.01 + 1e-12),
         "100 Hz samples"
     );
-    let (code, out) = prophet(&["check", scene.to_str().unwrap(), traj.to_str().unwrap()]);
-    assert_eq!(code, 0, "{out}");
-    let v: Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["status"], "safe");
+    assert_certified(&scene, &traj);
 }
 
 #[test]
@@ -379,11 +384,7 @@ fn a_robot_with_collada_collision_meshes_plans_and_the_stl_model_certifies_the_t
     assert!(report["min_clearance"].as_f64().unwrap() > 0.0, "{report}");
     // The maker's STL model of the same links (hulls within 0.4 mm of the COLLADA ones:
     // safety/tests/collada_meshes.rs) finds the trajectory safe too.
-    let shipped = repo("scenes/ur5/ur5_table_wall.json");
-    let (code, out) = prophet(&["check", shipped.to_str().unwrap(), traj.to_str().unwrap()]);
-    assert_eq!(code, 0, "{out}");
-    let v: Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["status"], "safe");
+    assert_certified(&repo("scenes/ur5/ur5_table_wall.json"), &traj);
 }
 
 #[test]
