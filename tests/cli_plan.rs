@@ -382,8 +382,8 @@ fn a_robot_with_collada_collision_meshes_plans_and_the_stl_model_certifies_the_t
     let traj = dir.join("collada.traj.json");
     let (report, _) = plan_report(&scene, &traj, &[], None);
     assert!(report["min_clearance"].as_f64().unwrap() > 0.0, "{report}");
-    // The maker's STL model of the same links (hulls within half a millimetre of the COLLADA ones:
-    // safety/tests/collada_meshes.rs) finds the trajectory safe too.
+    // The maker's STL model of the same links (hulls within half a millimetre of the COLLADA
+    // ones: safety/tests/collada_meshes.rs) finds the trajectory safe too.
     assert_certified(&repo("scenes/ur5/ur5_table_wall.json"), &traj);
 }
 
