@@ -249,8 +249,9 @@ impl Trajectory {
 pub struct Client {
     /// The last answer's final sample and its request, released just after the next request is
     /// sent (or with the client): the release is bookkeeping in shared memory that the server's
-    /// side also touches (0.2-0.5 us here), which would otherwise come between the answer and
-    /// the caller. Declared first, so that it is dropped before the port.
+    /// side also touches, which would otherwise come between the answer and the caller (keeping
+    /// them took 0.1-0.7 us off a round trip here). Declared first, so that it is dropped
+    /// before the port.
     answered: Option<Answered>,
     settings: ClientSettings,
     port: Port<Svc, Request, (), Response, ()>,
