@@ -182,12 +182,15 @@ pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriangleMesh, MeshError
             out
         }
         "dae" => {
-            let text = std::fs::read_to_string(path).map_err(missing)?;
-            crate::collada::read(&text).map_err(|message| MeshError::Invalid {
+            let invalid = |message: String| MeshError::Invalid {
                 path: path.to_path_buf(),
                 format: "COLLADA",
                 message,
-            })?
+            };
+            // A file that is there but not UTF-8 is bad input, not a missing file.
+            let text = String::from_utf8(std::fs::read(path).map_err(missing)?)
+                .map_err(|e| invalid(format!("not UTF-8 text ({e})")))?;
+            crate::collada::read(&text).map_err(invalid)?
         }
         _ => {
             return Err(MeshError::UnsupportedFormat {

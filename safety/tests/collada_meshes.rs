@@ -18,7 +18,7 @@
 
 use std::path::PathBuf;
 
-use prophet_safety::shape::{load_mesh, TriangleMesh};
+use prophet_safety::shape::{load_mesh, MeshError, TriangleMesh};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -164,4 +164,18 @@ fn the_visual_meshes_hulls_lie_within_a_millimetre_of_the_collision_meshes_hulls
             "{link}: hull support differs by up to {worst} m"
         );
     }
+}
+
+#[test]
+fn a_collada_file_that_is_not_utf8_is_invalid_and_an_absent_one_missing() {
+    let dir = std::env::temp_dir().join(format!("prophet-collada-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // UTF-16 with a byte-order mark: some exporters write it; prophet reads UTF-8 only.
+    let utf16 = dir.join("utf16.dae");
+    std::fs::write(&utf16, b"\xff\xfe<\x00C\x00").unwrap();
+    let e = load_mesh(&utf16, [1.0; 3]).unwrap_err();
+    assert!(matches!(e, MeshError::Invalid { .. }), "{e}");
+    assert!(e.to_string().contains("not UTF-8"), "{e}");
+    let e = load_mesh(&dir.join("absent.dae"), [1.0; 3]).unwrap_err();
+    assert!(matches!(e, MeshError::Missing { .. }), "{e}");
 }
