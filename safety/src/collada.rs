@@ -63,7 +63,7 @@ pub(crate) fn read(text: &str) -> Result<TriangleMesh, String> {
         },
         None => 1.0,
     };
-    let reader = Reader::new(&doc);
+    let mut reader = Reader::new(&doc);
     let scene = reader.visual_scene(root)?;
     let mut out = Builder::default();
     let scale = Ok(Matrix4::new_scaling(unit));
@@ -79,7 +79,7 @@ pub(crate) fn read(text: &str) -> Result<TriangleMesh, String> {
 /// The elements of the document by id, and the geometries read so far.
 struct Reader<'a, 'input> {
     ids: HashMap<&'a str, Node<'a, 'input>>,
-    geometries: std::cell::RefCell<HashMap<&'a str, std::rc::Rc<Geometry>>>,
+    geometries: HashMap<&'a str, Geometry>,
 }
 
 /// A geometry's positions and triangles (indices into `positions`), in its own frame.
@@ -151,7 +151,7 @@ impl<'a, 'input> Reader<'a, 'input> {
     /// `parent` is an error when a transform above could not be read: that is refused only
     /// if geometry is placed under it (a camera's `<lookat>` is no concern of collision).
     fn place(
-        &self,
+        &mut self,
         node: Node<'a, 'input>,
         parent: &Result<Matrix4<f64>, String>,
         out: &mut Builder,
@@ -180,7 +180,7 @@ impl<'a, 'input> Reader<'a, 'input> {
                             "the scene places more than {MAX_TRIANGLES} triangles"
                         ));
                     }
-                    out.add(&g, pose);
+                    out.add(g, pose);
                 }
                 "instance_controller" => {
                     return Err(format!(
@@ -245,18 +245,16 @@ impl<'a, 'input> Reader<'a, 'input> {
     }
 
     /// The geometry `url` points at, read once.
-    fn geometry(&self, url: &str) -> Result<std::rc::Rc<Geometry>, String> {
+    fn geometry(&mut self, url: &str) -> Result<&Geometry, String> {
         let node = self.resolve(url, "geometry", "instance_geometry")?;
         let id = node.attribute("id").unwrap_or("");
-        if let Some(g) = self.geometries.borrow().get(id) {
-            return Ok(g.clone());
+        if !self.geometries.contains_key(id) {
+            let g = self
+                .read_geometry(node)
+                .map_err(|e| format!("geometry {id:?}: {e}"))?;
+            self.geometries.insert(id, g);
         }
-        let g = std::rc::Rc::new(
-            self.read_geometry(node)
-                .map_err(|e| format!("geometry {id:?}: {e}"))?,
-        );
-        self.geometries.borrow_mut().insert(id, g.clone());
-        Ok(g)
+        Ok(&self.geometries[id])
     }
 
     fn read_geometry(&self, node: Node<'a, 'input>) -> Result<Geometry, String> {
@@ -448,15 +446,18 @@ impl<'a, 'input> Reader<'a, 'input> {
 impl Builder {
     /// Appends `g` placed by `pose` (the positions no triangle uses are left out).
     fn add(&mut self, g: &Geometry, pose: &Matrix4<f64>) {
-        let mut map: HashMap<u32, u32> = HashMap::new();
+        // Output index of each position, once placed (`u32::MAX`: not yet).
+        let mut placed = vec![u32::MAX; g.positions.len()];
         for t in &g.triangles {
             let tri = t.map(|i| {
-                *map.entry(i).or_insert_with(|| {
+                let slot = &mut placed[i as usize];
+                if *slot == u32::MAX {
                     let p = g.positions[i as usize];
                     let q = pose.transform_point(&Point3::new(p[0], p[1], p[2]));
                     self.vertices.push([q.x, q.y, q.z]);
-                    (self.vertices.len() - 1) as u32
-                })
+                    *slot = (self.vertices.len() - 1) as u32;
+                }
+                *slot
             });
             self.indices.push(tri);
         }
