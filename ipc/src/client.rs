@@ -52,14 +52,12 @@ impl Default for ClientSettings {
             service: DEFAULT_SERVICE.to_string(),
             timeout: Duration::from_secs(10),
             retry_interval: Duration::from_millis(10),
-            // Plans take 50 us to a few ms: spin through the common case, then poll every
-            // 200 us at most, so that a long plan is not overslept by much.
+            // Plans take 50 us to a few ms: spin through the common case (the server's
+            // defaults), then poll every 200 us at most, so that a long plan is not overslept
+            // by much.
             backoff: BackoffSettings {
-                hot: Duration::ZERO,
-                spin: Duration::from_micros(500),
-                burst: BackoffSettings::default().burst,
-                first_sleep: Duration::from_micros(20),
                 max_sleep: Duration::from_micros(200),
+                ..BackoffSettings::default()
             },
             dead_server_check: Duration::from_millis(250),
         }
