@@ -92,7 +92,7 @@ typedef struct prophet_Request {
     uint32_t goal_count;
     uint32_t update_count;
     uint32_t flags;                /* PROPHET_FLAG_CLEARANCE; other bits 0 */
-    double time_limit;             /* seconds, (0, 60]; 0 = server default */
+    double time_limit;             /* seconds, [1e-9, 60]; 0 = server default */
     double clearance;              /* metres, with PROPHET_FLAG_CLEARANCE */
     uint64_t seed;
     double start[PROPHET_MAX_DOF];

@@ -331,6 +331,13 @@ pub fn decode(r: &Request) -> Result<Decoded, RequestError> {
                 message: format!("{t} s is more than the maximum {MAX_TIME_LIMIT_S} s"),
             });
         }
+        // A positive number below a nanosecond would become a zero budget.
+        if t < 1e-9 {
+            return Err(RequestError::BadValue {
+                field: "time_limit".into(),
+                message: format!("{t} s is shorter than the minimum 1e-9 s"),
+            });
+        }
         d.time_limit = Some(Duration::from_secs_f64(t));
     }
     if r.flags & FLAG_CLEARANCE != 0 {

@@ -122,6 +122,11 @@ fn each_malformed_field_gets_its_own_status() {
             Box::new(|r| r.time_limit = -1.0),
         ),
         (
+            "sub-nanosecond time limit (a zero budget)",
+            Status::BadValue,
+            Box::new(|r| r.time_limit = 5e-324),
+        ),
+        (
             "long time limit",
             Status::BadValue,
             Box::new(|r| r.time_limit = 1e6),
