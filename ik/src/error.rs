@@ -43,6 +43,13 @@ pub enum ModelError {
     /// A number in the URDF (origin, geometry) is NaN or infinite.
     #[error("{element} has a non-finite value")]
     NotFinite { element: String },
+    /// A collision shape with a negative dimension (a box size, a radius or a length).
+    #[error("{element} has a negative {dimension} {value} (dimensions are sizes, 0 or more)")]
+    NegativeDimension {
+        element: String,
+        dimension: &'static str,
+        value: f64,
+    },
     /// The URDF's link/joint graph is not a tree.
     #[error("the URDF is not a tree: {problem}")]
     NotATree { problem: String },
@@ -63,6 +70,7 @@ impl ModelError {
             ModelError::InvalidLimits { .. } => "invalid_limits",
             ModelError::InvalidAxis { .. } => "invalid_axis",
             ModelError::NotFinite { .. } => "not_finite",
+            ModelError::NegativeDimension { .. } => "negative_dimension",
             ModelError::NotATree { .. } => "not_a_tree",
         }
     }

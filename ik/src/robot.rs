@@ -198,6 +198,12 @@ impl RobotModel {
                     .map(|c| (&c.name, &c.origin, &c.geometry)),
                 "collision",
             )?;
+            for g in &collision {
+                check_dimensions(
+                    &g.shape,
+                    &format!("collision geometry of link {:?}", l.name),
+                )?;
+            }
             let visual = geometry(
                 &mut l.visual.iter().map(|v| (&v.name, &v.origin, &v.geometry)),
                 "visual",
@@ -347,6 +353,33 @@ fn shape_from_urdf(
         });
     }
     Ok(shape)
+}
+
+/// Refuses a primitive with a negative dimension: parry would take the box's inverted extent
+/// as empty and the link would be missed by every collision check. A zero dimension is kept (a
+/// point, segment or flat shape has exact distances). A mesh's negative scale is a mirror
+/// image, which the link's convex hull does not mind.
+fn check_dimensions(shape: &Shape, element: &str) -> Result<(), ModelError> {
+    let dims: Vec<(&'static str, f64)> = match shape {
+        Shape::Box { size } => vec![
+            ("box size x", size[0]),
+            ("box size y", size[1]),
+            ("box size z", size[2]),
+        ],
+        Shape::Cylinder { radius, length } | Shape::Capsule { radius, length } => {
+            vec![("radius", *radius), ("length", *length)]
+        }
+        Shape::Sphere { radius } => vec![("radius", *radius)],
+        Shape::Mesh { .. } => Vec::new(),
+    };
+    match dims.into_iter().find(|(_, v)| *v < 0.0) {
+        Some((dimension, value)) => Err(ModelError::NegativeDimension {
+            element: element.to_string(),
+            dimension,
+            value,
+        }),
+        None => Ok(()),
+    }
 }
 
 fn joint_from_urdf(j: &urdf_rs::Joint) -> Result<JointModel, ModelError> {

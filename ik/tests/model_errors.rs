@@ -203,3 +203,49 @@ fn ik_settings_and_seeds_are_validated() {
     nan.translation.vector.x = f64::NAN;
     assert_eq!(ik.solve(&nan, None).unwrap_err().kind(), "invalid_target");
 }
+
+/// A two-link robot whose link `b` has the collision geometry `collision` and the visual
+/// geometry `visual`.
+fn urdf_with_geometry(collision: &str, visual: &str) -> String {
+    format!(
+        r#"<robot name="r">
+             <link name="a"/>
+             <link name="b">
+               <visual><geometry>{visual}</geometry></visual>
+               <collision><origin xyz="0 0 0.1"/><geometry>{collision}</geometry></collision>
+             </link>
+             <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+               <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+           </robot>"#
+    )
+}
+
+#[test]
+fn negative_collision_dimensions_are_rejected_naming_the_link_and_zero_ones_are_kept() {
+    let ok = r#"<box size="0.1 0.1 0.1"/>"#;
+    for (geometry, dimension) in [
+        (r#"<box size="0.1 -0.2 0.3"/>"#, "box size y -0.2"),
+        (r#"<cylinder radius="-0.05" length="0.2"/>"#, "radius -0.05"),
+        (r#"<cylinder radius="0.05" length="-0.2"/>"#, "length -0.2"),
+        (r#"<sphere radius="-1e-9"/>"#, "radius -0.000000001"),
+    ] {
+        let e = RobotModel::from_urdf_str(&urdf_with_geometry(geometry, ok), None).unwrap_err();
+        assert_eq!(e.kind(), "negative_dimension", "{geometry}: {e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("collision geometry of link \"b\"") && msg.contains(dimension),
+            "{geometry}: {msg}"
+        );
+    }
+    // Degenerate but exact (a point, a disc, a segment), and a visual that is never checked.
+    for geometry in [
+        r#"<box size="0 0 0"/>"#,
+        r#"<sphere radius="0"/>"#,
+        r#"<cylinder radius="0.05" length="0"/>"#,
+        r#"<cylinder radius="0" length="0.2"/>"#,
+    ] {
+        assert!(RobotModel::from_urdf_str(&urdf_with_geometry(geometry, ok), None).is_ok());
+    }
+    let negative_visual = r#"<box size="-0.1 0.1 0.1"/>"#;
+    assert!(RobotModel::from_urdf_str(&urdf_with_geometry(ok, negative_visual), None).is_ok());
+}
