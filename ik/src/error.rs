@@ -43,12 +43,14 @@ pub enum ModelError {
     /// A number in the URDF (origin, geometry) is NaN or infinite.
     #[error("{element} has a non-finite value")]
     NotFinite { element: String },
-    /// A collision shape with a negative dimension (a box size, a radius or a length).
-    #[error("{element} has a negative {dimension} {value} (dimensions are sizes, 0 or more)")]
-    NegativeDimension {
+    /// A collision shape with a negative dimension (a box size, a radius or a length), or a
+    /// mesh scaled by 0 along an axis.
+    #[error("{element} has {dimension} {value} ({rule})")]
+    InvalidDimension {
         element: String,
         dimension: &'static str,
         value: f64,
+        rule: &'static str,
     },
     /// The URDF's link/joint graph is not a tree.
     #[error("the URDF is not a tree: {problem}")]
@@ -70,7 +72,7 @@ impl ModelError {
             ModelError::InvalidLimits { .. } => "invalid_limits",
             ModelError::InvalidAxis { .. } => "invalid_axis",
             ModelError::NotFinite { .. } => "not_finite",
-            ModelError::NegativeDimension { .. } => "negative_dimension",
+            ModelError::InvalidDimension { .. } => "invalid_dimension",
             ModelError::NotATree { .. } => "not_a_tree",
         }
     }

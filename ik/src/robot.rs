@@ -357,26 +357,43 @@ fn shape_from_urdf(
 
 /// Refuses a primitive with a negative dimension: parry would take the box's inverted extent
 /// as empty and the link would be missed by every collision check. A zero dimension is kept (a
-/// point, segment or flat shape has exact distances). A mesh's negative scale is a mirror
-/// image, which the link's convex hull does not mind.
+/// point, segment or flat shape has exact distances). A mesh scaled by 0 along an axis is
+/// refused (its hull is flat, or none); a negative scale is a mirror image, which the link's
+/// convex hull does not mind.
 fn check_dimensions(shape: &Shape, element: &str) -> Result<(), ModelError> {
-    let dims: Vec<(&'static str, f64)> = match shape {
-        Shape::Box { size } => vec![
-            ("box size x", size[0]),
-            ("box size y", size[1]),
-            ("box size z", size[2]),
-        ],
+    const SIZE: &str = "a size is 0 or more";
+    let (dims, rule): (Vec<(&'static str, f64)>, _) = match shape {
+        Shape::Box { size } => (
+            vec![
+                ("box size x", size[0]),
+                ("box size y", size[1]),
+                ("box size z", size[2]),
+            ],
+            SIZE,
+        ),
         Shape::Cylinder { radius, length } | Shape::Capsule { radius, length } => {
-            vec![("radius", *radius), ("length", *length)]
+            (vec![("radius", *radius), ("length", *length)], SIZE)
         }
-        Shape::Sphere { radius } => vec![("radius", *radius)],
-        Shape::Mesh { .. } => Vec::new(),
+        Shape::Sphere { radius } => (vec![("radius", *radius)], SIZE),
+        Shape::Mesh { scale, .. } => (
+            vec![
+                ("mesh scale x", scale[0]),
+                ("mesh scale y", scale[1]),
+                ("mesh scale z", scale[2]),
+            ],
+            "a scale of 0 flattens the mesh",
+        ),
     };
-    match dims.into_iter().find(|(_, v)| *v < 0.0) {
-        Some((dimension, value)) => Err(ModelError::NegativeDimension {
+    let bad = |v: f64| match shape {
+        Shape::Mesh { .. } => v == 0.0,
+        _ => v < 0.0,
+    };
+    match dims.into_iter().find(|(_, v)| bad(*v)) {
+        Some((dimension, value)) => Err(ModelError::InvalidDimension {
             element: element.to_string(),
             dimension,
             value,
+            rule,
         }),
         None => Ok(()),
     }

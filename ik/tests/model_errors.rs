@@ -221,24 +221,30 @@ fn urdf_with_geometry(collision: &str, visual: &str) -> String {
 }
 
 #[test]
-fn negative_collision_dimensions_are_rejected_naming_the_link_and_zero_ones_are_kept() {
+fn negative_collision_dimensions_and_flattening_mesh_scales_are_rejected_naming_the_link() {
     let ok = r#"<box size="0.1 0.1 0.1"/>"#;
     for (geometry, dimension) in [
         (r#"<box size="0.1 -0.2 0.3"/>"#, "box size y -0.2"),
         (r#"<cylinder radius="-0.05" length="0.2"/>"#, "radius -0.05"),
         (r#"<cylinder radius="0.05" length="-0.2"/>"#, "length -0.2"),
         (r#"<sphere radius="-1e-9"/>"#, "radius -0.000000001"),
+        (
+            r#"<mesh filename="m.stl" scale="1 0 1"/>"#,
+            "mesh scale y 0",
+        ),
     ] {
         let e = RobotModel::from_urdf_str(&urdf_with_geometry(geometry, ok), None).unwrap_err();
-        assert_eq!(e.kind(), "negative_dimension", "{geometry}: {e}");
+        assert_eq!(e.kind(), "invalid_dimension", "{geometry}: {e}");
         let msg = e.to_string();
         assert!(
             msg.contains("collision geometry of link \"b\"") && msg.contains(dimension),
             "{geometry}: {msg}"
         );
     }
-    // Degenerate but exact (a point, a disc, a segment), and a visual that is never checked.
+    // Degenerate but exact (a point, a disc, a segment), a mirrored mesh, and a visual that
+    // is never checked.
     for geometry in [
+        r#"<mesh filename="m.stl" scale="-1 1 1"/>"#,
         r#"<box size="0 0 0"/>"#,
         r#"<sphere radius="0"/>"#,
         r#"<cylinder radius="0.05" length="0"/>"#,
