@@ -484,27 +484,34 @@ fn joint_from_urdf(j: &urdf_rs::Joint) -> Result<JointModel, ModelError> {
 /// Resolves a URDF mesh file name to a path on this machine.
 ///
 /// The rule:
-/// - `package://PKG/REST`: the first that exists of `A/REST` for the nearest ancestor folder `A`
-///   of the URDF named `PKG`, then `E/PKG/REST` for each entry `E` of `ROS_PACKAGE_PATH`, then
-///   `URDF_DIR/REST`; when none exists, `URDF_DIR/REST` (the loader of the mesh reports it).
+/// - `package://PKG/REST`: the first that exists of, for each ancestor folder `A` of the URDF's
+///   folder nearest first (as given, then with symbolic links resolved), `A/REST` when `A` is
+///   named `PKG` and `A/PKG/REST` (the package beside the URDF or in a workspace above it);
+///   then `E/PKG/REST` for each entry `E` of `ROS_PACKAGE_PATH`; then `URDF_DIR/REST`. When
+///   none exists, `URDF_DIR/REST` (the loader of the mesh reports it).
 /// - `file:///ABS`: the absolute path `/ABS`.
 /// - an absolute path: itself; a relative path: relative to the URDF's folder `URDF_DIR`.
 pub fn resolve_mesh_path(filename: &str, urdf_dir: &Path) -> PathBuf {
     if let Some(rest) = filename.strip_prefix("package://") {
         let (package, rel) = rest.split_once('/').unwrap_or((rest, ""));
         let mut candidates = Vec::new();
-        if let Ok(abs) = std::path::absolute(urdf_dir) {
-            if let Some(a) = abs
-                .ancestors()
-                .find(|a| a.file_name().is_some_and(|n| n == package))
-            {
-                candidates.push(a.join(rel));
+        let dirs = [
+            std::path::absolute(urdf_dir).ok(),
+            std::fs::canonicalize(urdf_dir).ok(),
+        ];
+        for dir in dirs.iter().flatten() {
+            for a in dir.ancestors() {
+                if a.file_name().is_some_and(|n| n == package) {
+                    candidates.push(a.join(rel));
+                }
+                candidates.push(a.join(package).join(rel));
             }
         }
         if let Some(paths) = std::env::var_os("ROS_PACKAGE_PATH") {
             candidates.extend(std::env::split_paths(&paths).map(|e| e.join(package).join(rel)));
         }
         let fallback = urdf_dir.join(rel);
+        candidates.push(fallback.clone());
         return candidates
             .into_iter()
             .find(|c| c.exists())

@@ -163,6 +163,22 @@ fn package_uris_resolve_by_the_documented_rule() {
         p.ends_with("scenes/robots/ur5/ur5.urdf") && p.exists(),
         "{p:?}"
     );
+    // A folder named after the package beside the URDF (or beside one of its ancestors), as
+    // pybullet's robots lay themselves out; and the same through a symbolic link to the
+    // URDF's folder, whose ancestors are not the real ones.
+    let tmp = std::env::temp_dir().join(format!("prophet-package-{}", std::process::id()));
+    let real = tmp.join("real/robot");
+    std::fs::create_dir_all(real.join("meshes/collision")).unwrap();
+    std::fs::write(real.join("meshes/collision/a.stl"), b"").unwrap();
+    let p = resolve_mesh_path("package://meshes/collision/a.stl", &real.join("urdf"));
+    assert_eq!(p, real.join("meshes/collision/a.stl"));
+    std::fs::create_dir_all(tmp.join("elsewhere")).unwrap();
+    let link = tmp.join("elsewhere/urdf");
+    std::os::unix::fs::symlink(real.join("urdf_dir"), &link).unwrap();
+    std::fs::create_dir_all(real.join("urdf_dir")).unwrap();
+    let p = resolve_mesh_path("package://robot/meshes/collision/a.stl", &link);
+    assert!(p.exists(), "{p:?}");
+    std::fs::remove_dir_all(&tmp).unwrap();
     assert_eq!(
         resolve_mesh_path("file:///tmp/x.stl", &dir),
         std::path::PathBuf::from("/tmp/x.stl")
