@@ -42,15 +42,36 @@ pub struct ChainJoint {
     axis_is_z: bool,
 }
 
-/// A link of the chain's rigid-body model: a link of the base-to-tip path, or a link attached to
-/// one of them through fixed joints only (hand, fingers, flange, tool frames).
+/// The motion of a joint off the chain (a gripper finger's) that a link hangs from: the chain
+/// does not drive it, so the link may be anywhere in the joint's range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    pub name: String,
+    pub motion: Motion,
+    /// Pose of the joint's frame (at zero position, every off-chain joint at zero) in the frame
+    /// the link moves with ([`ChainLink::frame`]).
+    pub origin: Isometry3<f64>,
+    /// Unit axis in the joint's own frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// The joint's range (radians or metres): its position limits, one turn for a continuous
+    /// joint.
+    pub lower: f64,
+    pub upper: f64,
+}
+
+/// A link of the chain's rigid-body model: a link of the base-to-tip path, a link attached to
+/// one of them through fixed joints (hand, flange, tool frames), or a link that hangs from the
+/// end effector through joints off the chain (gripper fingers), with those joints' motions.
 #[derive(Debug, Clone)]
 pub struct ChainLink {
     pub name: String,
     /// Which frame the link moves with: 0 is the base link, `i + 1` the frame after actuated joint `i`.
     pub frame: usize,
-    /// Pose of the link in that frame.
+    /// Pose of the link in that frame (off-chain joints at zero).
     pub offset: Isometry3<f64>,
+    /// The off-chain joints between the link and its frame, the link's own parent joint first:
+    /// the link is anywhere they can move it (empty for a link rigid in its frame).
+    pub sweeps: Vec<Sweep>,
     /// Which shortcut FK may take for `offset`.
     offset_kind: OffsetKind,
     /// The link's world pose when it moves with the base (frame 0): fixed by the base pose.
@@ -188,20 +209,58 @@ impl RobotModel {
             }
         }
 
-        // Links attached to the path through fixed joints only, in either direction.
+        // Links attached to the path through fixed joints, in either direction, and links that
+        // hang below the end effector (the links that move with the last joint's frame)
+        // through joints off the path: gripper fingers (revolute, continuous, prismatic, mimic
+        // ones included), placed with those joints at zero and their ranges recorded. Joints
+        // off the path elsewhere (a head, wheels, another arm) are not followed: their links
+        // are not part of the chain's model.
+        let last = joints.len();
+        let mut sweeps: Vec<Vec<Sweep>> = vec![Vec::new(); self.links.len()];
         let mut changed = true;
         while changed {
             changed = false;
-            for joint in self.joints.iter().filter(|j| j.kind == JointKind::Fixed) {
+            for joint in &self.joints {
                 let p = self.link_index(&joint.parent).expect("validated tree");
                 let c = self.link_index(&joint.child).expect("validated tree");
-                match (placed[p], placed[c]) {
-                    (Some((f, off)), None) => {
+                match (joint.kind, placed[p], placed[c]) {
+                    (JointKind::Fixed, Some((f, off)), None) => {
                         placed[c] = Some((f, off * joint.origin));
+                        sweeps[c] = sweeps[p].clone();
                         changed = true;
                     }
-                    (None, Some((f, off))) => {
+                    (JointKind::Fixed, None, Some((f, off))) => {
                         placed[p] = Some((f, off * joint.origin.inverse()));
+                        sweeps[p] = sweeps[c].clone();
+                        changed = true;
+                    }
+                    (
+                        JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic,
+                        Some((f, off)),
+                        None,
+                    ) if f == last => {
+                        let origin = off * joint.origin;
+                        let (lower, upper) = if joint.kind == JointKind::Continuous {
+                            (-std::f64::consts::PI, std::f64::consts::PI)
+                        } else {
+                            (joint.limits.lower, joint.limits.upper)
+                        };
+                        let motion = if joint.kind == JointKind::Prismatic {
+                            Motion::Translation
+                        } else {
+                            Motion::Rotation
+                        };
+                        let mut s = vec![Sweep {
+                            name: joint.name.clone(),
+                            motion,
+                            origin,
+                            axis: joint.axis,
+                            lower,
+                            upper,
+                        }];
+                        s.extend(sweeps[p].iter().cloned());
+                        placed[c] = Some((f, origin));
+                        sweeps[c] = s;
                         changed = true;
                     }
                     _ => {}
@@ -227,6 +286,7 @@ impl RobotModel {
                         OffsetKind::of(&offset)
                     },
                     fixed_pose: offset,
+                    sweeps: sweeps[i].clone(),
                     collision: l.collision.clone(),
                     visual: l.visual.clone(),
                 });

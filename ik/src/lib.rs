@@ -10,7 +10,7 @@ mod subproblems;
 mod trig;
 pub mod ur_ik;
 
-pub use chain::{Chain, ChainJoint, ChainLink, Frames, Motion};
+pub use chain::{Chain, ChainJoint, ChainLink, Frames, Motion, Sweep};
 pub use error::{JointsError, ModelError, PoseError};
 pub use ik_solver::{IkError, IkSolver, IkTolerances, Solutions};
 pub use numeric_ik::{NumericIk, NumericIkSettings};

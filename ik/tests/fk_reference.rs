@@ -72,7 +72,7 @@ fn panda_link_frames_match_pinocchio() {
 }
 
 #[test]
-fn the_chain_model_holds_every_link_rigidly_attached_to_the_path() {
+fn the_chain_model_holds_the_links_attached_to_the_path_and_the_fingers_with_their_ranges() {
     let names =
         |c: &prophet_ik::Chain| c.links().iter().map(|l| l.name.clone()).collect::<Vec<_>>();
     let ur = names(&common::chain("ur10"));
@@ -99,8 +99,32 @@ fn the_chain_model_holds_every_link_rigidly_attached_to_the_path() {
     ] {
         assert!(panda.contains(&l.to_string()), "{l} missing from {panda:?}");
     }
-    // The fingers hang on prismatic joints outside the base-to-tip path.
-    assert!(!panda.iter().any(|l| l.contains("finger")));
+    // The fingers hang from the hand on prismatic joints off the base-to-tip path (the second a
+    // mimic joint): in the model at zero (their poses are checked against Pinocchio's above),
+    // with their joints' ranges; every other link is rigid in its frame.
+    let chain = common::chain("panda");
+    let hand = &chain.links()[chain.link_index("panda_hand").unwrap()];
+    for (finger, joint, axis) in [
+        ("panda_leftfinger", "panda_finger_joint1", 1.0),
+        ("panda_rightfinger", "panda_finger_joint2", -1.0),
+    ] {
+        let l = &chain.links()[chain.link_index(finger).expect(finger)];
+        assert_eq!(l.frame, chain.dof());
+        assert_eq!(l.sweeps.len(), 1, "{finger}");
+        let s = &l.sweeps[0];
+        assert_eq!(
+            (s.name.as_str(), s.motion, s.lower, s.upper),
+            (joint, prophet_ik::Motion::Translation, 0.0, 0.04)
+        );
+        assert_eq!(s.axis.into_inner(), Vector3::new(0.0, axis, 0.0));
+        // The joint's frame is the finger's frame at zero, 0.0584 m along the hand's z.
+        assert_eq!(s.origin, l.offset);
+        let in_hand = hand.offset.inverse() * l.offset;
+        assert!((in_hand.translation.vector - Vector3::new(0.0, 0.0, 0.0584)).norm() < 1e-12);
+    }
+    let rigid = |c: &prophet_ik::Chain| c.links().iter().filter(|l| l.sweeps.is_empty()).count();
+    assert_eq!(rigid(&chain), chain.links().len() - 2);
+    assert_eq!(rigid(&common::chain("ur10")), 11);
 }
 
 #[test]

@@ -185,18 +185,33 @@ fn joint_reach(chain: &Chain, frame: usize, p: &Point3<f64>) -> Vec<f64> {
 }
 
 /// The collision bodies of every chain link with collision geometry (robot meshes as convex
-/// hulls).
+/// hulls; links behind off-chain joints swept over their ranges, `sweep.rs`).
 pub fn link_bodies(chain: &Chain) -> Result<Vec<RobotBody>, (String, MeshError)> {
     let mut bodies = Vec::new();
     for (i, link) in chain.links().iter().enumerate() {
-        for g in &link.collision {
-            let spec = ShapeSpec::from_urdf(&g.shape).map_err(|e| (link.name.clone(), e))?;
+        let shapes = link
+            .collision
+            .iter()
+            .map(|g| Ok((ShapeSpec::from_urdf(&g.shape)?, link.offset * g.origin)))
+            .collect::<Result<Vec<_>, MeshError>>()
+            .map_err(|e| (link.name.clone(), e))?;
+        if link.sweeps.is_empty() {
+            for (spec, pose) in &shapes {
+                bodies.push(
+                    make_body(chain, Body::Link(i), link.frame, *pose, spec)
+                        .map_err(|e| (link.name.clone(), e))?,
+                );
+            }
+        } else if !shapes.is_empty() {
+            // A link behind joints the chain does not drive (a finger): one body, everywhere
+            // they can take any of its shapes.
+            let spec = crate::sweep::swept_shapes(&shapes, &link.sweeps);
             bodies.push(
                 make_body(
                     chain,
                     Body::Link(i),
                     link.frame,
-                    link.offset * g.origin,
+                    Isometry3::identity(),
                     &spec,
                 )
                 .map_err(|e| (link.name.clone(), e))?,

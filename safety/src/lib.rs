@@ -13,6 +13,7 @@ pub mod repair;
 pub mod scene;
 pub mod segment;
 pub mod shape;
+mod sweep;
 #[cfg(test)]
 mod test_util;
 pub mod trajectory;
