@@ -115,9 +115,15 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         PlanStatus::NoPath { tried } => {
             return Err(CliError::no_answer(
                 "no_path",
-                format!("no certified path within {} s", args.time_limit),
+                // The sources may give up before the budget (the sampler's iteration cap).
+                format!(
+                    "no certified path after {:.3} s (budget {} s); tried {}",
+                    t.total.as_secs_f64(),
+                    args.time_limit,
+                    tried.join(", ")
+                ),
             )
-            .with_detail(json!({"tried": tried, "stages": stages})))
+            .with_detail(json!({"tried": tried, "stages": stages})));
         }
         other => return Err(CliError::no_answer(other.kind(), format!("{other:?}"))),
     }
