@@ -154,6 +154,28 @@ impl PolicySource {
         Self::new(actor, settings)
     }
 
+    /// [`Self::load_with`] of a checkpoint in memory (the safetensors bytes and the manifest's
+    /// text; `name` stands for its folder in errors).
+    pub fn from_checkpoint(
+        weights: &[u8],
+        manifest: &str,
+        name: &Path,
+        settings: PolicySourceSettings,
+    ) -> Result<Self, PolicySourceError> {
+        let (actor, manifest) = Actor::from_checkpoint(
+            weights,
+            &name.join("policy.safetensors"),
+            manifest,
+            &name.join("policy.json"),
+        )?;
+        let settings = PolicySourceSettings {
+            env: manifest.env.unwrap_or_default(),
+            robot: manifest.robot,
+            ..settings
+        };
+        Self::new(actor, settings)
+    }
+
     pub fn actor(&self) -> &Actor {
         &self.actor
     }

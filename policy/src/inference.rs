@@ -529,14 +529,25 @@ impl Actor {
             path: weights.clone(),
             message: e.to_string(),
         })?;
-        let actor = Actor::from_safetensors(&bytes, "actor.", &weights)?;
         let text = std::fs::read_to_string(&manifest_path).map_err(|e| InferenceError::Io {
             path: manifest_path.clone(),
             message: e.to_string(),
         })?;
+        Self::from_checkpoint(&bytes, &weights, &text, &manifest_path)
+    }
+
+    /// [`Actor::load`] of a checkpoint already in memory: the safetensors bytes and the
+    /// manifest's text, with the paths errors name them by.
+    pub fn from_checkpoint(
+        bytes: &[u8],
+        weights: &Path,
+        text: &str,
+        manifest_path: &Path,
+    ) -> Result<(Actor, ActorManifest), InferenceError> {
+        let actor = Actor::from_safetensors(bytes, "actor.", weights)?;
         let manifest: ActorManifest =
-            serde_json::from_str(&text).map_err(|e| InferenceError::Manifest {
-                path: manifest_path.clone(),
+            serde_json::from_str(text).map_err(|e| InferenceError::Manifest {
+                path: manifest_path.to_path_buf(),
                 message: e.to_string(),
             })?;
         let check = |what: &'static str, m: String, w: String| {

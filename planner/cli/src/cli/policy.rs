@@ -1,6 +1,7 @@
 //! The learned policy as the planner's first path source: `--policy DIR` (a checkpoint folder
 //! with `policy.safetensors` and `policy.json`), by default the shipped UR10 policy
-//! `scenes/policies/ur10` when that folder exists under the current directory; `--policy none`
+//! `scenes/policies/ur10`, built into the binary (so that it is there whatever the current
+//! directory, and is the one the binary was built with); `--policy none`
 //! plans with the optimiser and the sampler only. Whatever the policy proposes is certified (and
 //! repaired or replaced) by the planner like any other source's path.
 
@@ -15,11 +16,16 @@ use super::common::CliError;
 /// Where `prophet plan`, `bench` and `serve` look for the policy unless told otherwise.
 pub const DEFAULT_POLICY: &str = "scenes/policies/ur10";
 
+/// The default policy's checkpoint, as it was in the repository when the binary was built.
+const DEFAULT_WEIGHTS: &[u8] =
+    include_bytes!("../../../../scenes/policies/ur10/policy.safetensors");
+const DEFAULT_MANIFEST: &str = include_str!("../../../../scenes/policies/ur10/policy.json");
+
 #[derive(Debug, Clone, clap::Args)]
 pub struct PolicyArgs {
     /// Policy checkpoint folder, the first path source after the certified straight lines, or
-    /// `none`. The default is used when it exists (a missing default means: no policy); a
-    /// folder named explicitly must load.
+    /// `none`. The default is the shipped UR10 policy, built into the binary; a folder named
+    /// explicitly must load.
     #[arg(long, default_value = DEFAULT_POLICY)]
     pub policy: String,
     /// Every this many rollout steps the policy source tries the certified straight segment to
@@ -35,13 +41,20 @@ impl PolicyArgs {
             return Ok(None);
         }
         let path = Path::new(&self.policy);
-        if self.policy == DEFAULT_POLICY && !path.exists() {
-            return Ok(None);
-        }
         let settings = PolicySourceSettings {
             connect_every: self.policy_connect_every,
             ..PolicySourceSettings::default()
         };
+        if self.policy == DEFAULT_POLICY {
+            return PolicySource::from_checkpoint(
+                DEFAULT_WEIGHTS,
+                DEFAULT_MANIFEST,
+                path,
+                settings,
+            )
+            .map(Some)
+            .map_err(|e| CliError::bad_input(e.kind(), format!("built-in policy: {e}")));
+        }
         PolicySource::load_with(path, settings)
             .map(Some)
             .map_err(|e| CliError::bad_input(e.kind(), format!("policy {}: {e}", path.display())))
