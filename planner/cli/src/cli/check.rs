@@ -28,7 +28,7 @@ pub fn run(args: &CheckArgs) -> Result<ExitCode, CliError> {
         }
         Ok(report) => {
             let v = report.to_json();
-            println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
+            super::common::print_stdout(&serde_json::to_string_pretty(&v).expect("JSON"));
             eprintln!("prophet check: unsafe: {}", v["error"]["message"]);
             Ok(ExitCode::from(1))
         }

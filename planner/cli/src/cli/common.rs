@@ -47,10 +47,7 @@ impl CliError {
                 error[k] = v.clone();
             }
         }
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&json!({ "error": error })).expect("JSON")
-        );
+        print_stdout(&serde_json::to_string_pretty(&json!({ "error": error })).expect("JSON"));
         eprintln!("prophet: {}: {}", self.kind, self.message);
         ExitCode::from(self.exit)
     }
@@ -128,6 +125,20 @@ pub fn pose_json(p: &Isometry3<f64>) -> Value {
 }
 
 pub fn print_json(v: &Value) -> ExitCode {
-    println!("{}", serde_json::to_string_pretty(v).expect("JSON"));
+    print_stdout(&serde_json::to_string_pretty(v).expect("JSON"));
     ExitCode::SUCCESS
+}
+
+/// Writes `text` and a newline to stdout. When the reader has gone (`prophet ik ... | head`)
+/// the program ends quietly with 141, the status a shell gives a writer stopped by SIGPIPE,
+/// instead of panicking as `println!` does.
+pub fn print_stdout(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{text}").and_then(|()| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(141);
+        }
+        panic!("cannot write to stdout: {e}");
+    }
 }

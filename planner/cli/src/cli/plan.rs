@@ -182,7 +182,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         Some(path) => std::fs::write(path, text + "\n").map_err(|e| {
             CliError::bad_input("unwritable_output", format!("{}: {e}", path.display()))
         })?,
-        None => println!("{text}"),
+        None => super::common::print_stdout(&text),
     }
 
     eprintln!(
