@@ -179,6 +179,29 @@ pub fn descend(
     }
 }
 
+/// `q` with each rotating joint moved by whole turns (the same pose) to the value nearest
+/// `seed` within its limits: a continuous joint, or a revolute one with more than a turn of
+/// range, may converge a turn or more away from where the arm is.
+fn nearest_turns(chain: &Chain, q: &[f64], seed: &[f64]) -> Vec<f64> {
+    use std::f64::consts::TAU;
+    q.iter()
+        .zip(seed)
+        .zip(chain.joints())
+        .map(|((&v, &s), j)| {
+            if j.motion != crate::chain::Motion::Rotation {
+                return v;
+            }
+            let k = ((s - v) / TAU).round();
+            [k - 1.0, k, k + 1.0]
+                .into_iter()
+                .map(|k| v + k * TAU)
+                .filter(|w| *w >= j.limits.lower && *w <= j.limits.upper)
+                .min_by(|a, b| (a - s).abs().total_cmp(&(b - s).abs()))
+                .unwrap_or(v)
+        })
+        .collect()
+}
+
 impl IkSolver for NumericIk {
     fn chain(&self) -> &Chain {
         &self.chain
@@ -209,8 +232,12 @@ impl IkSolver for NumericIk {
             if d.position_error + d.rotation_error < best_p + best_r {
                 (best_p, best_r) = (d.position_error, d.rotation_error);
             }
-            if d.converged && !out.contains_near(&d.q, s.distinct_tolerance) {
-                out.push(&d.q);
+            if !d.converged {
+                continue;
+            }
+            let q = nearest_turns(&self.chain, &d.q, &seed);
+            if !out.contains_near(&q, s.distinct_tolerance) {
+                out.push(&q);
                 if out.len() >= s.max_solutions {
                     break;
                 }

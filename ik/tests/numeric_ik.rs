@@ -113,3 +113,61 @@ fn numerical_ik_is_deterministic_under_its_seed() {
         ik.solve(&target, None).unwrap()
     );
 }
+
+/// Three continuous joints (about z, y, y) and a 0.3 m tool, up to 8 solutions asked for: every
+/// solution's joints lie within half a turn of the seed, however many turns away from the
+/// restarts' range the seed is (the same pose, the least motion).
+#[test]
+fn continuous_joints_come_back_on_the_turn_nearest_the_seed() {
+    let urdf = r#"<robot name="r">
+      <link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/>
+      <joint name="j1" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>
+      <joint name="j2" type="continuous"><parent link="b"/><child link="c"/>
+        <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/></joint>
+      <joint name="j3" type="continuous"><parent link="c"/><child link="d"/>
+        <origin xyz="0.4 0 0"/><axis xyz="0 1 0"/></joint>
+      <joint name="tool" type="fixed"><parent link="d"/><child link="e"/><origin xyz="0.3 0 0"/></joint>
+    </robot>"#;
+    let chain = prophet_ik::RobotModel::from_urdf_str(urdf, None)
+        .unwrap()
+        .chain("a", "e")
+        .unwrap();
+    let ik = NumericIk::new(
+        chain.clone(),
+        NumericIkSettings {
+            max_solutions: 8,
+            ..NumericIkSettings::default()
+        },
+    )
+    .unwrap();
+    let tau = std::f64::consts::TAU;
+    let mut rng = common::rng(3);
+    let mut checked = 0;
+    for _ in 0..200 {
+        use rand::Rng;
+        let q: Vec<f64> = (0..3).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let turns: Vec<f64> = (0..3).map(|_| rng.random_range(-3..=3) as f64).collect();
+        let seed: Vec<f64> = q
+            .iter()
+            .zip(&turns)
+            .map(|(v, k)| v + k * tau + rng.random_range(-0.2..0.2))
+            .collect();
+        let target = chain.tcp_pose(&q);
+        let sols = ik.solve(&target, Some(&seed)).unwrap();
+        // A full pose of this arm has one solution up to whole turns: the restarts' copies of
+        // it a turn or more away are the same solution once moved next to the seed.
+        assert_eq!(sols.len(), 1, "{:?}", sols.iter().collect::<Vec<_>>());
+        for s in sols.iter() {
+            let (dp, dr) = pose_error(&chain.tcp_pose(s), &target);
+            assert!(dp <= 1e-6 && dr <= 1e-6, "{dp} {dr}");
+            for (v, w) in s.iter().zip(&seed) {
+                assert!(
+                    (v - w).abs() <= std::f64::consts::PI + 1e-9,
+                    "{s:?} seed {seed:?}"
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 200);
+}
