@@ -156,6 +156,42 @@ fn damage_text(rng: &mut impl Rng, text: &str) -> String {
     String::from_utf8(b).unwrap_or_default()
 }
 
+/// Case `i` of a file's corruptions: every fifth one cut or a byte changed, the others one to
+/// three JSON mutations.
+fn damage(rng: &mut impl Rng, text: &str, i: usize) -> String {
+    if i % 5 == 4 {
+        return damage_text(rng, text);
+    }
+    let mut v: Value = serde_json::from_str(text).unwrap();
+    for _ in 0..rng.random_range(1..=3) {
+        mutate(rng, &mut v);
+    }
+    serde_json::to_string_pretty(&v).unwrap()
+}
+
+/// Every point at 1/20 of each segment between consecutive `positions` keeps `clearance` by the
+/// world's exact distance.
+fn assert_clear_along(world: &CollisionWorld, positions: &[Vec<f64>], clearance: f64, what: &str) {
+    for w in positions.windows(2) {
+        for k in 0..=20 {
+            let t = k as f64 / 20.0;
+            let q: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
+            let c = world.clearance(&q);
+            assert!(
+                c.distance >= clearance - 1e-9,
+                "{what}: {} m between {} and {} at {q:?} (clearance {clearance})",
+                c.distance,
+                world.name(c.a),
+                world.name(c.b),
+            );
+        }
+    }
+}
+
 fn check_trajectory(s: &Scene, world: &CollisionWorld, r: &prophet_planner::PlanResult) {
     let traj = r
         .trajectory
@@ -165,27 +201,8 @@ fn check_trajectory(s: &Scene, world: &CollisionWorld, r: &prophet_planner::Plan
     for p in &traj.points {
         world.chain().validate_joints(&p.positions).unwrap();
     }
-    for w in traj.points.windows(2) {
-        for k in 0..=20 {
-            let t = k as f64 / 20.0;
-            let q: Vec<f64> = w[0]
-                .positions
-                .iter()
-                .zip(&w[1].positions)
-                .map(|(a, b)| a + t * (b - a))
-                .collect();
-            let c = world.clearance(&q);
-            assert!(
-                c.distance >= s.clearance - 1e-9,
-                "{}: {} m between {} and {} at {q:?} (clearance {})",
-                s.name,
-                c.distance,
-                world.name(c.a),
-                world.name(c.b),
-                s.clearance
-            );
-        }
-    }
+    let positions: Vec<Vec<f64>> = traj.points.iter().map(|p| p.positions.clone()).collect();
+    assert_clear_along(world, &positions, s.clearance, &s.name);
 }
 
 #[test]
@@ -201,15 +218,7 @@ fn corrupted_scene_files_are_read_or_refused_naming_the_file_and_what_is_read_pl
         let rel = SCENES[i % SCENES.len()];
         let path = repo(rel);
         let text = std::fs::read_to_string(&path).unwrap();
-        let damaged = if i % 5 == 4 {
-            damage_text(&mut rng, &text)
-        } else {
-            let mut v: Value = serde_json::from_str(&text).unwrap();
-            for _ in 0..rng.random_range(1..=3) {
-                mutate(&mut rng, &mut v);
-            }
-            serde_json::to_string_pretty(&v).unwrap()
-        };
+        let damaged = damage(&mut rng, &text, i);
         let outcome = catch_unwind(AssertUnwindSafe(|| {
             let s = match Scene::from_str(&damaged, &path) {
                 Ok(s) => s,
@@ -293,15 +302,7 @@ fn corrupted_trajectory_files_are_refused_or_certified_and_what_is_certified_is_
         let text = written.to_json();
         let traj_path = path.with_extension("traj.json");
         for i in 0..400 {
-            let damaged = if i % 5 == 4 {
-                damage_text(&mut rng, &text)
-            } else {
-                let mut v: Value = serde_json::from_str(&text).unwrap();
-                for _ in 0..rng.random_range(1..=3) {
-                    mutate(&mut rng, &mut v);
-                }
-                serde_json::to_string(&v).unwrap()
-            };
+            let damaged = damage(&mut rng, &text, i);
             let t = match Trajectory::from_str(&damaged, &traj_path).and_then(|t| {
                 t.validate(world.chain(), Some(&s.start), &traj_path)
                     .map(|()| t)
@@ -321,22 +322,13 @@ fn corrupted_trajectory_files_are_refused_or_certified_and_what_is_certified_is_
             for p in &t.points {
                 world.chain().validate_joints(&p.positions).unwrap();
             }
-            for w in t.points.windows(2) {
-                for k in 0..=20 {
-                    let x = k as f64 / 20.0;
-                    let q: Vec<f64> = w[0]
-                        .positions
-                        .iter()
-                        .zip(&w[1].positions)
-                        .map(|(a, b)| a + x * (b - a))
-                        .collect();
-                    let c = world.clearance(&q).distance;
-                    assert!(
-                        c >= s.clearance - 1e-9,
-                        "{rel} case {i}: certified, but {c} m at {q:?}\n{damaged}"
-                    );
-                }
-            }
+            let positions: Vec<Vec<f64>> = t.points.iter().map(|p| p.positions.clone()).collect();
+            assert_clear_along(
+                &world,
+                &positions,
+                s.clearance,
+                &format!("{rel} case {i}: certified\n{damaged}\n"),
+            );
         }
     }
     println!("refused {refused}, unsafe {unsafe_}, certified {safe}");
