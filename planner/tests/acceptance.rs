@@ -748,8 +748,17 @@ fn run(
     }
 }
 
+/// The planner's budget is wall-clock time: the tests that plan against it take the machine one
+/// at a time (each uses every core itself), so that none of them is judged on a machine the
+/// others are loading.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static MACHINE: Mutex<()> = Mutex::new(());
+    MACHINE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[test]
 fn at_least_99_percent_of_feasible_problems_are_solved_and_every_answer_is_safe_and_right() {
+    let _machine = one_at_a_time();
     acceptance(None);
 }
 
@@ -758,6 +767,7 @@ fn at_least_99_percent_of_feasible_problems_are_solved_and_every_answer_is_safe_
 /// holds").
 #[test]
 fn with_the_shipped_policy_the_same_bar_holds() {
+    let _machine = one_at_a_time();
     let policy = PolicySource::load(&repo().join("scenes/policies/ur10")).expect("shipped policy");
     acceptance(Some(&policy));
 }
@@ -770,6 +780,7 @@ fn with_the_shipped_policy_the_same_bar_holds() {
 /// checked by the same independent dense check, built from each robot's own URDF.
 #[test]
 fn scenes_of_other_robots_are_solved_safely_with_the_ur10_policy_plugged_in() {
+    let _machine = one_at_a_time();
     let policy = PolicySource::load(&repo().join("scenes/policies/ur10")).expect("shipped policy");
     let mut problems = Vec::new();
     for dir in [
