@@ -106,11 +106,10 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         }
         PlanStatus::InvalidGoal { failures } => {
             let detail = json!({"goals": failures.iter().map(failure_json).collect::<Vec<_>>()});
-            return Err(CliError::no_answer(
-                "invalid_goal",
-                "no goal is reachable without collision",
-            )
-            .with_detail(detail));
+            return Err(
+                CliError::no_answer("invalid_goal", invalid_goal_message(failures))
+                    .with_detail(detail),
+            );
         }
         PlanStatus::NoPath { tried } => {
             return Err(CliError::no_answer(
@@ -195,4 +194,28 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         us(t.timing)
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// "no goal is usable:" and how many goals failed each way (the detail has each goal's reason).
+fn invalid_goal_message(failures: &[GoalFailure]) -> String {
+    let count = |f: fn(&GoalFailure) -> bool| failures.iter().filter(|g| f(g)).count();
+    let parts: Vec<String> = [
+        (
+            count(|g| matches!(g, GoalFailure::Unreachable { .. })),
+            "unreachable",
+        ),
+        (
+            count(|g| matches!(g, GoalFailure::InCollision { .. })),
+            "in collision",
+        ),
+        (
+            count(|g| matches!(g, GoalFailure::Invalid { .. })),
+            "outside the limits or of the wrong length",
+        ),
+    ]
+    .into_iter()
+    .filter(|(n, _)| *n > 0)
+    .map(|(n, what)| format!("{n} {what}"))
+    .collect();
+    format!("no goal is usable: {}", parts.join(", "))
 }

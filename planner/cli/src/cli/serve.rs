@@ -58,10 +58,12 @@ pub fn run(args: &ServeArgs) -> Result<ExitCode, CliError> {
     let policy = args.policy.load()?;
     eprintln!(
         "prophet serve: policy {}",
-        if policy.is_some() {
-            args.policy.policy.as_str()
-        } else {
-            "none"
+        match &policy {
+            None => "none".to_string(),
+            Some(_) if args.policy.policy == super::policy::DEFAULT_POLICY => {
+                format!("built in ({})", super::policy::DEFAULT_POLICY)
+            }
+            Some(_) => args.policy.policy.clone(),
         }
     );
     let stats = serve(
