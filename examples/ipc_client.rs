@@ -35,7 +35,7 @@ fn main() -> Result<(), ClientError> {
             t.timings.total_us,
             t.timings.server_us
         ),
-        Err(ClientError::Rejected { status, detail }) => {
+        Err(ClientError::Rejected { status, detail, .. }) => {
             println!("request 1: no plan: {} ({detail})", status.kind())
         }
         Err(e) => return Err(e),

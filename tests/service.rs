@@ -500,7 +500,7 @@ fn updates_apply_all_or_none_and_later_plans_see_them() {
     }
     plan.id = 5;
     match c.plan(&plan) {
-        Err(prophet_ipc::ClientError::Rejected { status, detail }) => {
+        Err(prophet_ipc::ClientError::Rejected { status, detail, .. }) => {
             assert_eq!(status, Status::InvalidGoal);
             assert!(detail.contains("blocker"), "{detail}");
         }

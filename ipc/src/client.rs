@@ -94,7 +94,12 @@ pub enum ClientError {
     },
     /// The server answered with an error status (the request was invalid, or no plan exists).
     #[error("{}: {detail}", status.kind())]
-    Rejected { status: Status, detail: String },
+    Rejected {
+        status: Status,
+        detail: String,
+        /// Status `invalid_goal`: each goal's reason, as [`Reply::goal_failures`].
+        goal_failures: u32,
+    },
     #[error("malformed answer to request {id}: {message}")]
     Protocol { id: u64, message: String },
 }
@@ -319,6 +324,7 @@ impl Client {
             return Err(ClientError::Rejected {
                 status: reply.status,
                 detail: reply.detail,
+                goal_failures: reply.goal_failures,
             });
         }
         Ok(Trajectory::from_reply(reply))
@@ -335,6 +341,7 @@ impl Client {
             status => Err(ClientError::Rejected {
                 status,
                 detail: reply.detail,
+                goal_failures: reply.goal_failures,
             }),
         }
     }

@@ -7,8 +7,8 @@ use std::time::Duration;
 
 use prophet_ipc::client::{Client, ClientError, ClientSettings};
 use prophet_ipc::messages::{
-    fixed_str, Goal, ObstacleUpdate, Request, OP_ADD, OP_MOVE, OP_REMOVE, SHAPE_BOX, SHAPE_CAPSULE,
-    SHAPE_CYLINDER, SHAPE_SPHERE,
+    fixed_str, Goal, GoalFailureKind, ObstacleUpdate, Request, Status, MAX_GOALS, OP_ADD, OP_MOVE,
+    OP_REMOVE, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_SPHERE,
 };
 use prophet_ipc::DEFAULT_SERVICE;
 use serde_json::{json, Value};
@@ -64,8 +64,20 @@ pub struct ClientArgs {
     pub vary: f64,
 }
 
-fn client_error(e: ClientError) -> CliError {
+/// `goals`: how many goals the request had (the reasons of `invalid_goal` are listed for them,
+/// as `prophet plan` lists them; the wire carries the reason, the detail text the rest).
+fn client_error(e: ClientError, goals: usize) -> CliError {
     let detail = match &e {
+        ClientError::Rejected {
+            status: Status::InvalidGoal,
+            goal_failures,
+            ..
+        } => json!({
+            "status": Status::InvalidGoal as u32,
+            "goals": (0..goals.min(MAX_GOALS))
+                .map(|g| json!({"reason": GoalFailureKind::of(*goal_failures, g).map(GoalFailureKind::kind)}))
+                .collect::<Vec<_>>(),
+        }),
         ClientError::Rejected { status, .. } => json!({"status": *status as u32}),
         _ => Value::Null,
     };
@@ -202,9 +214,9 @@ pub fn run(args: &ClientArgs) -> Result<ExitCode, CliError> {
         timeout: Duration::from_secs_f64(args.timeout),
         ..Default::default()
     })
-    .map_err(client_error)?;
+    .map_err(|e| client_error(e, 0))?;
     if args.stats {
-        let s = client.stats(id).map_err(client_error)?;
+        let s = client.stats(id).map_err(|e| client_error(e, 0))?;
         return Ok(print_json(&json!({"stats": {
             "requests": s.requests, "solved": s.solved, "no_plan": s.no_plan,
             "rejected": s.rejected, "updates": s.updates, "internal_errors": s.internal_errors,
@@ -237,7 +249,7 @@ pub fn run(args: &ClientArgs) -> Result<ExitCode, CliError> {
                 ));
             }
         }
-        client.update(&request).map_err(client_error)?;
+        client.update(&request).map_err(|e| client_error(e, 0))?;
         eprintln!(
             "prophet client: {} update(s) applied to {scene}",
             request.update_count
@@ -299,7 +311,8 @@ pub fn run(args: &ClientArgs) -> Result<ExitCode, CliError> {
     if args.repeat > 1 || args.vary != 0.0 {
         return repeat(&mut client, &request, args);
     }
-    let traj = client.plan(&request).map_err(client_error)?;
+    let goals = request.goal_count as usize;
+    let traj = client.plan(&request).map_err(|e| client_error(e, goals))?;
     let text = serde_json::to_string_pretty(&traj.to_json()).expect("JSON");
     match &args.output {
         Some(path) => std::fs::write(path, text + "\n").map_err(|e| {
