@@ -35,7 +35,9 @@ use std::path::Path;
 use std::time::Instant;
 
 use prophet_policy::env::EnvConfig;
-use prophet_policy::inference::{Actor, InferenceError, Scratch};
+use prophet_policy::inference::{
+    Actor, ActorManifest, InferenceError, Scratch, MANIFEST_FILE, WEIGHTS_FILE,
+};
 use prophet_policy::observation::{GoalConfigurations, Observer};
 use prophet_policy::robot_signature::RobotSignature;
 use prophet_safety::CollisionWorld;
@@ -146,12 +148,7 @@ impl PolicySource {
         settings: PolicySourceSettings,
     ) -> Result<Self, PolicySourceError> {
         let (actor, manifest) = Actor::load(path)?;
-        let settings = PolicySourceSettings {
-            env: manifest.env.unwrap_or_default(),
-            robot: manifest.robot,
-            ..settings
-        };
-        Self::new(actor, settings)
+        Self::with_manifest(actor, manifest, settings)
     }
 
     /// [`Self::load_with`] of a checkpoint in memory (the safetensors bytes and the manifest's
@@ -164,10 +161,19 @@ impl PolicySource {
     ) -> Result<Self, PolicySourceError> {
         let (actor, manifest) = Actor::from_checkpoint(
             weights,
-            &name.join("policy.safetensors"),
+            &name.join(WEIGHTS_FILE),
             manifest,
-            &name.join("policy.json"),
+            &name.join(MANIFEST_FILE),
         )?;
+        Self::with_manifest(actor, manifest, settings)
+    }
+
+    /// The source of `actor` with `settings`, the environment and robot from its manifest.
+    fn with_manifest(
+        actor: Actor,
+        manifest: ActorManifest,
+        settings: PolicySourceSettings,
+    ) -> Result<Self, PolicySourceError> {
         let settings = PolicySourceSettings {
             env: manifest.env.unwrap_or_default(),
             robot: manifest.robot,
