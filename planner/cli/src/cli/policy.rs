@@ -24,10 +24,10 @@ const DEFAULT_MANIFEST: &str = include_str!("../../../../scenes/policies/ur10/po
 #[derive(Debug, Clone, clap::Args)]
 pub struct PolicyArgs {
     /// Policy checkpoint folder, the first path source after the certified straight lines, or
-    /// `none`. The default is the shipped UR10 policy, built into the binary; a folder named
-    /// explicitly must load.
-    #[arg(long, default_value = DEFAULT_POLICY)]
-    pub policy: String,
+    /// `none`. Without it: the shipped UR10 policy (`scenes/policies/ur10`), built into the
+    /// binary. A folder named explicitly is read from disk and must load.
+    #[arg(long)]
+    pub policy: Option<String>,
     /// Every this many rollout steps the policy source tries the certified straight segment to
     /// the nearest candidate and ends there when it certifies (0: never).
     #[arg(long, default_value_t = CONNECT_EVERY_DEFAULT)]
@@ -35,29 +35,34 @@ pub struct PolicyArgs {
 }
 
 impl PolicyArgs {
-    /// The policy source, or `None` for `--policy none` and for a default that is not there.
+    /// The policy source, or `None` for `--policy none`.
     pub fn load(&self) -> Result<Option<PolicySource>, CliError> {
-        if self.policy == "none" {
-            return Ok(None);
-        }
-        let path = Path::new(&self.policy);
         let settings = PolicySourceSettings {
             connect_every: self.policy_connect_every,
             ..PolicySourceSettings::default()
         };
-        if self.policy == DEFAULT_POLICY {
-            return PolicySource::from_checkpoint(
+        match self.policy.as_deref() {
+            Some("none") => Ok(None),
+            None => PolicySource::from_checkpoint(
                 DEFAULT_WEIGHTS,
                 DEFAULT_MANIFEST,
-                path,
+                Path::new(DEFAULT_POLICY),
                 settings,
             )
             .map(Some)
-            .map_err(|e| CliError::bad_input(e.kind(), format!("built-in policy: {e}")));
+            .map_err(|e| CliError::bad_input(e.kind(), format!("built-in policy: {e}"))),
+            Some(dir) => PolicySource::load_with(Path::new(dir), settings)
+                .map(Some)
+                .map_err(|e| CliError::bad_input(e.kind(), format!("policy {dir}: {e}"))),
         }
-        PolicySource::load_with(path, settings)
-            .map(Some)
-            .map_err(|e| CliError::bad_input(e.kind(), format!("policy {}: {e}", path.display())))
+    }
+
+    /// What `load` loads, for logs: the folder, "none", or the built-in policy.
+    pub fn describe(&self) -> String {
+        match &self.policy {
+            Some(p) => p.clone(),
+            None => format!("built in ({DEFAULT_POLICY})"),
+        }
     }
 }
 

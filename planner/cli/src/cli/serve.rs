@@ -60,10 +60,7 @@ pub fn run(args: &ServeArgs) -> Result<ExitCode, CliError> {
         "prophet serve: policy {}",
         match &policy {
             None => "none".to_string(),
-            Some(_) if args.policy.policy == super::policy::DEFAULT_POLICY => {
-                format!("built in ({})", super::policy::DEFAULT_POLICY)
-            }
-            Some(_) => args.policy.policy.clone(),
+            Some(_) => args.policy.describe(),
         }
     );
     let stats = serve(
