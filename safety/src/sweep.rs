@@ -208,8 +208,9 @@ pub(crate) fn swept_shapes(
                 .map(move |p| (pose * Point3::from(p)).coords)
         })
         .collect();
+    // Each sweep starts from the hull's vertices; the body takes the hull of the last one's.
     for s in sweeps {
-        points = hull_vertices(sweep(&hull_vertices(points), s));
+        points = sweep(&hull_vertices(points), s);
     }
     let path = match shapes.first() {
         Some((ShapeSpec::Mesh { path, .. }, _)) => path.clone(),
