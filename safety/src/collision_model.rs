@@ -195,26 +195,12 @@ pub fn link_bodies(chain: &Chain) -> Result<Vec<RobotBody>, (String, MeshError)>
             .map(|g| Ok((ShapeSpec::from_urdf(&g.shape)?, link.offset * g.origin)))
             .collect::<Result<Vec<_>, MeshError>>()
             .map_err(|e| (link.name.clone(), e))?;
-        if link.sweeps.is_empty() {
-            for (spec, pose) in &shapes {
-                bodies.push(
-                    make_body(chain, Body::Link(i), link.frame, *pose, spec)
-                        .map_err(|e| (link.name.clone(), e))?,
-                );
-            }
-        } else if !shapes.is_empty() {
-            // A link behind joints the chain does not drive (a finger): one body, everywhere
-            // they can take any of its shapes.
-            let spec = crate::sweep::swept_shapes(&shapes, &link.sweeps);
+        // A link behind joints the chain does not drive (a finger) is one body, everywhere
+        // they can take any of its shapes.
+        for (spec, pose) in crate::sweep::link_shapes(link, shapes) {
             bodies.push(
-                make_body(
-                    chain,
-                    Body::Link(i),
-                    link.frame,
-                    Isometry3::identity(),
-                    &spec,
-                )
-                .map_err(|e| (link.name.clone(), e))?,
+                make_body(chain, Body::Link(i), link.frame, pose, &spec)
+                    .map_err(|e| (link.name.clone(), e))?,
             );
         }
     }

@@ -8,9 +8,9 @@
 //! Primitives enter as points whose hull contains them (a box's corners, circumscribed polygons
 //! and polyhedra for cylinders, spheres and capsules), meshes as their vertices.
 
-use nalgebra::{Point3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Unit, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
-use prophet_ik::{Motion, Sweep};
+use prophet_ik::{ChainLink, Motion, Sweep};
 
 use crate::shape::{ShapeSpec, TriangleMesh};
 
@@ -184,22 +184,23 @@ fn sweep(points: &[Vector3<f64>], s: &Sweep) -> Vec<Vector3<f64>> {
     }
 }
 
-/// The shape `spec` posed by `pose` in its link's frame, swept by `sweeps` (the link's own
-/// joint first), as a point-set mesh in that frame: its convex hull is the body.
-pub(crate) fn swept_shape(
-    spec: &ShapeSpec,
-    pose: &nalgebra::Isometry3<f64>,
-    sweeps: &[Sweep],
-) -> ShapeSpec {
-    swept_shapes(&[(spec.clone(), *pose)], sweeps)
+/// The shapes of a body on `link`, each posed in the link's frame (`link.offset` included), as
+/// they go to `make_body`: as they are for a link rigid in its frame, else one point-set mesh
+/// in that frame whose hull contains all of them at every position of the link's off-chain
+/// joints (one body per link, which the checks pay for once).
+pub(crate) fn link_shapes(
+    link: &ChainLink,
+    shapes: Vec<(ShapeSpec, Isometry3<f64>)>,
+) -> Vec<(ShapeSpec, Isometry3<f64>)> {
+    if link.sweeps.is_empty() || shapes.is_empty() {
+        return shapes;
+    }
+    vec![(swept_shapes(&shapes, &link.sweeps), Isometry3::identity())]
 }
 
-/// [`swept_shape`] of several shapes at once (a link's collision shapes): one hull around all of
-/// them at every position of the joints (one body per link, which the checks pay for once).
-pub(crate) fn swept_shapes(
-    shapes: &[(ShapeSpec, nalgebra::Isometry3<f64>)],
-    sweeps: &[Sweep],
-) -> ShapeSpec {
+/// The shapes, each posed in the frame the sweeps are given in, swept by `sweeps` (the
+/// innermost joint first), as a point-set mesh in that frame: its convex hull is the body.
+fn swept_shapes(shapes: &[(ShapeSpec, Isometry3<f64>)], sweeps: &[Sweep]) -> ShapeSpec {
     let mut points: Vec<Vector3<f64>> = shapes
         .iter()
         .flat_map(|(spec, pose)| {
@@ -229,7 +230,6 @@ pub(crate) fn swept_shapes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Isometry3;
     use parry3d_f64::math::Vector as PVector;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -401,7 +401,7 @@ mod tests {
             let sweeps: Vec<Sweep> = (0..rng.random_range(1..=2))
                 .map(|_| random_sweep(&mut rng))
                 .collect();
-            let ShapeSpec::Mesh { mesh, .. } = swept_shape(&spec, &at, &sweeps) else {
+            let ShapeSpec::Mesh { mesh, .. } = swept_shapes(&[(spec.clone(), at)], &sweeps) else {
                 panic!("a swept shape is a point set")
             };
             let pts: Vec<_> = mesh
@@ -439,7 +439,8 @@ mod tests {
             lower: 0.0,
             upper: 0.04,
         };
-        let ShapeSpec::Mesh { mesh, .. } = swept_shape(&spec, &Isometry3::identity(), &[s]) else {
+        let ShapeSpec::Mesh { mesh, .. } = swept_shapes(&[(spec, Isometry3::identity())], &[s])
+        else {
             panic!()
         };
         let pts: Vec<_> = mesh

@@ -133,24 +133,18 @@ impl CollisionWorld {
         let allowed_links = allowed_link_pairs(&chain, &urdf_text, &bodies, settings);
         for (i, a) in scene.attachments.iter().enumerate() {
             let link = &chain.links()[a.link_index];
-            let pose = link.offset * a.pose;
             // On a finger: swept with it, as the link itself (`link_bodies`).
-            let (pose, spec) = if link.sweeps.is_empty() {
-                (pose, a.shape.clone())
-            } else {
-                (
-                    Isometry3::identity(),
-                    crate::sweep::swept_shape(&a.shape, &pose, &link.sweeps),
-                )
-            };
-            bodies.push(
-                make_body(&chain, Body::Attachment(i), link.frame, pose, &spec).map_err(
-                    |source| SafetyError::Shape {
-                        name: a.name.clone(),
-                        source,
-                    },
-                )?,
-            );
+            let shapes = vec![(a.shape.clone(), link.offset * a.pose)];
+            for (spec, pose) in crate::sweep::link_shapes(link, shapes) {
+                bodies.push(
+                    make_body(&chain, Body::Attachment(i), link.frame, pose, &spec).map_err(
+                        |source| SafetyError::Shape {
+                            name: a.name.clone(),
+                            source,
+                        },
+                    )?,
+                );
+            }
         }
         let attachment_names: Vec<String> =
             scene.attachments.iter().map(|a| a.name.clone()).collect();
