@@ -362,34 +362,26 @@ fn shape_from_urdf(
 /// convex hull does not mind.
 fn check_dimensions(shape: &Shape, element: &str) -> Result<(), ModelError> {
     const SIZE: &str = "a size is 0 or more";
-    let (dims, rule): (Vec<(&'static str, f64)>, _) = match shape {
-        Shape::Box { size } => (
-            vec![
-                ("box size x", size[0]),
-                ("box size y", size[1]),
-                ("box size z", size[2]),
-            ],
-            SIZE,
-        ),
+    let negative = |dims: &[(&'static str, f64)]| dims.iter().find(|d| d.1 < 0.0).copied();
+    let found = match shape {
+        Shape::Box { size } => negative(&[
+            ("box size x", size[0]),
+            ("box size y", size[1]),
+            ("box size z", size[2]),
+        ])
+        .map(|d| (d, SIZE)),
         Shape::Cylinder { radius, length } | Shape::Capsule { radius, length } => {
-            (vec![("radius", *radius), ("length", *length)], SIZE)
+            negative(&[("radius", *radius), ("length", *length)]).map(|d| (d, SIZE))
         }
-        Shape::Sphere { radius } => (vec![("radius", *radius)], SIZE),
-        Shape::Mesh { scale, .. } => (
-            vec![
-                ("mesh scale x", scale[0]),
-                ("mesh scale y", scale[1]),
-                ("mesh scale z", scale[2]),
-            ],
-            "a scale of 0 flattens the mesh",
-        ),
+        Shape::Sphere { radius } => negative(&[("radius", *radius)]).map(|d| (d, SIZE)),
+        Shape::Mesh { scale, .. } => ["mesh scale x", "mesh scale y", "mesh scale z"]
+            .into_iter()
+            .zip(*scale)
+            .find(|d| d.1 == 0.0)
+            .map(|d| (d, "a scale of 0 flattens the mesh")),
     };
-    let bad = |v: f64| match shape {
-        Shape::Mesh { .. } => v == 0.0,
-        _ => v < 0.0,
-    };
-    match dims.into_iter().find(|(_, v)| bad(*v)) {
-        Some((dimension, value)) => Err(ModelError::InvalidDimension {
+    match found {
+        Some(((dimension, value), rule)) => Err(ModelError::InvalidDimension {
             element: element.to_string(),
             dimension,
             value,
