@@ -548,6 +548,49 @@ pub(crate) fn contact_within(
     .filter(|h| h.dist < margin)
 }
 
+/// Whether `a` at `pos1` and `b` at `pos2` overlap or touch (signed distance at most 0), with
+/// no penetration depth: for callers that only need the yes or no of "in contact" (the
+/// allowed-collision sample, `collision_model.rs`), where EPA would cost most of the time.
+///
+/// prophet's GJK decides separated cores (its certified lower bound against the two radii) and
+/// cores closer than the radii; what it leaves undecided goes to parry's GJK on the scaled
+/// cores, as in [`contact`], whose "intersection" answer is what parry's exact distance reports
+/// as 0.
+pub(crate) fn overlaps(pos1: &Pose, a: &Convex, pos2: &Pose, b: &Convex, guess: Vector) -> bool {
+    let (s1, s2) = (a.support(), b.support());
+    let grow = a.radius + b.radius;
+    let mut pos12 = pos1.inv_mul(pos2);
+    let dir0 = (pos1.rotation.inverse() * guess)
+        .try_normalize()
+        .or_else(|| pos12.translation.try_normalize())
+        .unwrap_or(Vector::X);
+    match own_gjk(
+        &Mat3::from_quat(pos12.rotation),
+        pos12.translation,
+        &s1,
+        &s2,
+        grow,
+        grow,
+        dir0,
+        None,
+    ) {
+        Outcome::Separated { lb, .. } => return lb - grow <= 0.0,
+        Outcome::Closer { .. } => return true,
+        Outcome::Beyond => return false,
+        Outcome::Unresolved => {}
+    }
+    let (g1, g2) = (Scaled(s1), Scaled(s2));
+    pos12.translation *= SCALE;
+    let mut simplex = VoronoiSimplex::new();
+    simplex.reset(CsoPoint::from_shapes(&pos12, &g1, &g2, dir0));
+    match gjk::closest_points(&pos12, &g1, &g2, grow * SCALE, true, &mut simplex) {
+        GJKResult::Intersection => true,
+        GJKResult::ClosestPoints(p1, p2, n) => (p2 - p1).dot(n) / SCALE - grow <= 0.0,
+        // Not returned with exact distances; "not in contact" keeps the pair checked.
+        GJKResult::Proximity(_) | GJKResult::NoIntersection(_) => false,
+    }
+}
+
 /// [`contact`] of two support maps grown by `r1` and `r2`; with a finite `closer_than` it
 /// returns as soon as GJK proves the pair closer than that (see [`contact_within`]).
 #[allow(clippy::too_many_arguments)]
@@ -756,7 +799,7 @@ pub(crate) fn contact_mesh(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_util::random_dir;
+    use crate::test_util::{random_dir, random_point};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -1062,5 +1105,62 @@ mod tests {
                 h.dist
             );
         }
+    }
+
+    #[test]
+    fn overlaps_agrees_with_parrys_intersection_test() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let hull = |rng: &mut ChaCha8Rng| {
+            let pts: Vec<Vector> = (0..rng.random_range(4..40))
+                .map(|_| random_point(rng) * 0.2)
+                .collect();
+            SharedShape::convex_hull(&pts).unwrap()
+        };
+        let mut shapes = vec![
+            SharedShape::cuboid(0.2, 0.1, 0.3),
+            SharedShape::cuboid(0.02, 0.3, 0.01),
+            SharedShape::cylinder(0.2, 0.05),
+            SharedShape::capsule_y(0.15, 0.04),
+            SharedShape::ball(0.07),
+        ];
+        for _ in 0..6 {
+            shapes.push(hull(&mut rng));
+        }
+        let (mut yes, mut no) = (0, 0);
+        for _ in 0..6000 {
+            let (sa, sb) = (
+                &shapes[rng.random_range(0..shapes.len())],
+                &shapes[rng.random_range(0..shapes.len())],
+            );
+            let (a, b) = (Convex::of(sa).unwrap(), Convex::of(sb).unwrap());
+            let rot = |rng: &mut ChaCha8Rng| {
+                parry3d_f64::math::Rot3::from_scaled_axis(
+                    random_dir(rng) * rng.random_range(0.0..3.0),
+                )
+            };
+            let p1 = Pose::from_parts(random_point(&mut rng) * 0.1, rot(&mut rng));
+            let p2 = Pose::from_parts(
+                random_dir(&mut rng) * rng.random_range(0.0..0.6),
+                rot(&mut rng),
+            );
+            let d = parry3d_f64::query::distance(&p1, sa.as_ref(), &p2, sb.as_ref())
+                .unwrap()
+                .distance;
+            let parry = parry3d_f64::query::intersection_test(&p1, sa.as_ref(), &p2, sb.as_ref())
+                .unwrap()
+                .intersecting;
+            // Touching within parry's own tolerance is undecided either way.
+            if d > 0.0 && d < 1e-9 {
+                continue;
+            }
+            let guess = random_dir(&mut rng);
+            assert_eq!(overlaps(&p1, &a, &p2, &b, guess), parry, "distance {d}");
+            if parry {
+                yes += 1;
+            } else {
+                no += 1;
+            }
+        }
+        assert!(yes > 1000 && no > 1000, "{yes} {no}");
     }
 }
