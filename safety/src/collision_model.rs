@@ -13,9 +13,16 @@
 //! The distance between two links depends only on the joints between their frames, so the
 //! sample draws only those joints (uniform within limits; continuous joints in [-pi, pi]) and
 //! keeps the others at zero: the sample is dense in the pair's own low-dimensional space (2-3
-//! joints for most pairs) rather than spread over all joints. Requiring a 2 cm gap rather than
-//! "no contact" guards against near-misses between samples. This is still a sample, not a proof:
-//! [`SelfCollisionSettings`] can be tightened (more samples, larger distance) for a new robot.
+//! joints for most pairs) rather than spread over all joints. Each pair draws from its own
+//! stream of the seed, so pairs are sampled on all cores and the set does not depend on how
+//! many. Requiring a 2 cm gap rather than "no contact" guards against near-misses between
+//! samples. A pair the sample finds never close is then searched by descent on its distance
+//! from the centre and the corners of its joints' box ([`closer_than_never_close`]): links come
+//! closest with the arm folded against its limits, where uniform samples rarely land (the
+//! Panda's base touches its link 4 with joints 2-4 at their limits; 20,000 samples never came
+//! within 2 cm of it). The pair is checked when the descent gets within the distance. This is
+//! still a search, not a proof: [`SelfCollisionSettings`] can be tightened (more samples,
+//! larger distance) for a new robot.
 //!
 //! Attachments collide with every link except the one they are fixed to (and with attachments on
 //! other frames); the scene's `allowed_collisions` remove further pairs (see `world.rs`).
@@ -44,13 +51,12 @@ use std::sync::{Arc, Mutex, OnceLock};
 use nalgebra::{Isometry3, Point3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Vector;
-use parry3d_f64::query;
 use parry3d_f64::shape::SharedShape;
 use prophet_ik::{Chain, Motion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::bounds::{segment_segment, segment_segment_points, BoundingCapsule};
+use crate::bounds::{segment_segment_points, BoundingCapsule};
 use crate::gjk::WarmStart;
 use crate::narrow::{self, Convex};
 use crate::shape::{to_parry, to_pose, MeshError, MeshPolicy, ShapeSpec};
@@ -246,78 +252,247 @@ pub fn compute_allowed_link_pairs(
         .filter(|&i| bodies.iter().any(|b| b.owner == Body::Link(i)))
         .collect();
     let mut allowed = HashSet::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
-    let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+    let mut sampled = Vec::new();
     for (ai, &a) in with_geometry.iter().enumerate() {
         for &b in &with_geometry[ai + 1..] {
-            let (fa, fb) = (links[a].frame, links[b].frame);
-            if fa.abs_diff(fb) <= 1 {
+            if links[a].frame.abs_diff(links[b].frame) <= 1 {
                 allowed.insert((a, b));
-                continue;
-            }
-            let (lo, hi) = (fa.min(fb), fa.max(fb));
-            let ba: Vec<&RobotBody> = bodies.iter().filter(|x| x.owner == Body::Link(a)).collect();
-            let bb: Vec<&RobotBody> = bodies.iter().filter(|x| x.owner == Body::Link(b)).collect();
-            let mut q = vec![0.0; chain.dof()];
-            let mut min_d = f64::INFINITY;
-            let mut always = true;
-            for _ in 0..settings.samples {
-                for (k, qk) in q.iter_mut().enumerate().take(hi).skip(lo) {
-                    let l = &chain.joints()[k].limits;
-                    let (l0, l1) = (
-                        l.lower.max(-std::f64::consts::PI),
-                        l.upper.min(std::f64::consts::PI),
-                    );
-                    *qk = if l1 > l0 {
-                        rng.random_range(l0..l1)
-                    } else {
-                        l0
-                    };
-                }
-                chain.joint_frames_into(&q, &mut frames);
-                let mut d = f64::INFINITY;
-                for x in &ba {
-                    let cx = frames[x.frame] * x.sphere_center;
-                    for y in &bb {
-                        // The bounding spheres' gap is a lower bound on the distance. When it
-                        // is beyond `never_close_distance` the sample cannot make the pair
-                        // close, nor "always in contact": the gap stands in for the distance
-                        // and both decisions below come out as with the exact one.
-                        // Then the bounding capsules' gap, the same way.
-                        let cy = frames[y.frame] * y.sphere_center;
-                        let gap = (cx - cy).norm() - x.sphere_radius - y.sphere_radius;
-                        if gap > settings.never_close_distance {
-                            d = d.min(gap);
-                            continue;
-                        }
-                        let px = to_pose(&(frames[x.frame] * x.local));
-                        let py = to_pose(&(frames[y.frame] * y.local));
-                        let (xa, xb) = x.capsule.placed(&px);
-                        let (ya, yb) = y.capsule.placed(&py);
-                        let gap =
-                            segment_segment(xa, xb, ya, yb) - x.capsule.radius - y.capsule.radius;
-                        if gap > settings.never_close_distance {
-                            d = d.min(gap);
-                            continue;
-                        }
-                        let dist = query::distance(&px, x.shape.as_ref(), &py, y.shape.as_ref())
-                            .map(|r| r.distance)
-                            .unwrap_or(0.0);
-                        d = d.min(dist);
-                    }
-                }
-                min_d = min_d.min(d);
-                always &= d <= 0.0;
-                if !always && min_d <= settings.never_close_distance {
-                    break;
-                }
-            }
-            if always || min_d > settings.never_close_distance {
-                allowed.insert((a, b));
+            } else {
+                sampled.push((a, b));
             }
         }
     }
+    // Each pair draws from its own stream of the seed (its place in this order), so that the
+    // pairs can be sampled side by side and the set does not depend on the threads.
+    let streams: Vec<(u64, (usize, usize))> = (0..).zip(sampled.iter().copied()).collect();
+    let decided = crate::parallel::par_map(&streams, |&(stream, pair)| {
+        let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+        rng.set_stream(stream);
+        match sample_verdict(chain, bodies, pair, settings, &mut rng) {
+            Verdict::Checked => false,
+            Verdict::AlwaysInContact => true,
+            Verdict::NeverClose => closer_than_never_close(chain, bodies, pair, settings).is_none(),
+        }
+    });
+    allowed.extend(
+        sampled
+            .iter()
+            .zip(decided)
+            .filter_map(|(&p, allow)| allow.then_some(p)),
+    );
     allowed
+}
+
+/// What the sample says of a link pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    /// Came within `never_close_distance` and was not in contact every time: checked.
+    Checked,
+    /// In contact in every sample.
+    AlwaysInContact,
+    /// Never within `never_close_distance`.
+    NeverClose,
+}
+
+/// The sample's verdict on links `a` and `b` (not adjacent), module doc.
+fn sample_verdict(
+    chain: &Chain,
+    bodies: &[RobotBody],
+    (a, b): (usize, usize),
+    settings: &SelfCollisionSettings,
+    rng: &mut ChaCha8Rng,
+) -> Verdict {
+    let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+    let (lo, hi) = joint_span(chain, a, b);
+    let (ba, bb) = link_body_lists(bodies, a, b);
+    let mut q = vec![0.0; chain.dof()];
+    let ncd = settings.never_close_distance;
+    // Over the samples so far: whether the pair came within `ncd`, and whether it was
+    // in contact in every one.
+    let (mut ever_close, mut always) = (false, true);
+    for _ in 0..settings.samples {
+        for (k, qk) in q.iter_mut().enumerate().take(hi).skip(lo) {
+            let (l0, l1) = sample_range(chain, k);
+            *qk = if l1 > l0 {
+                rng.random_range(l0..l1)
+            } else {
+                l0
+            };
+        }
+        chain.joint_frames_into(&q, &mut frames);
+        let (mut close, mut contact) = (false, false);
+        'bodies: for x in &ba {
+            let cx = frames[x.frame] * x.sphere_center;
+            for y in &bb {
+                // The bounding spheres' gap, then the bounding capsules' gap, is a
+                // lower bound on the distance: beyond `ncd` the pair is neither close
+                // nor in contact in this sample.
+                let cy = frames[y.frame] * y.sphere_center;
+                if (cx - cy).norm() - x.sphere_radius - y.sphere_radius > ncd {
+                    continue;
+                }
+                let px = to_pose(&(frames[x.frame] * x.local));
+                let py = to_pose(&(frames[y.frame] * y.local));
+                let (xa, xb) = x.capsule.placed(&px);
+                let (ya, yb) = y.capsule.placed(&py);
+                let (sx, sy) = segment_segment_points(xa, xb, ya, yb);
+                if (sy - sx).length() - x.capsule.radius - y.capsule.radius > ncd {
+                    continue;
+                }
+                // The narrow phase (`narrow.rs`): while the pair has been in contact
+                // in every sample, whether it is in this one (GJK's yes or no, no
+                // depth); and whether it is closer than `ncd` (the certified lower
+                // bound, within 1e-10 m of the exact distance; GJK may prove it early).
+                if always && narrow::overlaps(&px, &x.convex, &py, &y.convex, sy - sx) {
+                    (close, contact) = (true, true);
+                    break 'bodies;
+                }
+                if !close
+                    && narrow::contact_within(&px, &x.convex, &py, &y.convex, ncd, sy - sx, None)
+                        .is_some()
+                {
+                    close = true;
+                    if !always {
+                        break 'bodies;
+                    }
+                }
+            }
+        }
+        ever_close |= close;
+        always &= contact;
+        if !always && ever_close {
+            break;
+        }
+    }
+    if always {
+        Verdict::AlwaysInContact
+    } else if ever_close {
+        Verdict::Checked
+    } else {
+        Verdict::NeverClose
+    }
+}
+
+/// The pair's distance at `q` (the certified lower bound of `narrow.rs` over the two links'
+/// bodies); `frames` is scratch.
+fn link_distance(
+    chain: &Chain,
+    ba: &[&RobotBody],
+    bb: &[&RobotBody],
+    q: &[f64],
+    frames: &mut [Isometry3<f64>],
+) -> f64 {
+    chain.joint_frames_into(q, frames);
+    let mut d = f64::INFINITY;
+    for x in ba {
+        for y in bb {
+            let px = to_pose(&(frames[x.frame] * x.local));
+            let py = to_pose(&(frames[y.frame] * y.local));
+            let guess = py.translation - px.translation;
+            if let Some(h) =
+                narrow::contact(&px, &x.convex, &py, &y.convex, f64::INFINITY, guess, None)
+            {
+                d = d.min(h.dist);
+            }
+        }
+    }
+    d
+}
+
+/// The bodies of links `a` and `b`.
+fn link_body_lists(bodies: &[RobotBody], a: usize, b: usize) -> (Vec<&RobotBody>, Vec<&RobotBody>) {
+    let of = |l: usize| bodies.iter().filter(|x| x.owner == Body::Link(l)).collect();
+    (of(a), of(b))
+}
+
+/// The joints `lo..hi` between the frames of links `a` and `b`.
+fn joint_span(chain: &Chain, a: usize, b: usize) -> (usize, usize) {
+    let (fa, fb) = (chain.links()[a].frame, chain.links()[b].frame);
+    (fa.min(fb), fa.max(fb))
+}
+
+/// The range joint `k` is sampled over: its limits, within one turn either side of zero.
+fn sample_range(chain: &Chain, k: usize) -> (f64, f64) {
+    let l = &chain.joints()[k].limits;
+    (
+        l.lower.max(-std::f64::consts::PI),
+        l.upper.min(std::f64::consts::PI),
+    )
+}
+
+/// A configuration at which links `a` and `b` come within `never_close_distance`, searched for
+/// after the sample found none: a descent on their distance over the joints between them
+/// (pattern search, each joint stepped by an eighth of its range, halved when no step
+/// improves, clamped to the limits), started from the centre and the corners of the joints'
+/// box (at most 16). Uniform samples rarely land at the joint limits, where a folded arm brings
+/// its links closest; the descent reaches them. `None` when no start gets within the distance.
+pub fn closer_than_never_close(
+    chain: &Chain,
+    bodies: &[RobotBody],
+    (a, b): (usize, usize),
+    settings: &SelfCollisionSettings,
+) -> Option<Vec<f64>> {
+    /// Distance evaluations per start.
+    const BUDGET: usize = 400;
+    let (ba, bb) = link_body_lists(bodies, a, b);
+    let (lo, hi) = joint_span(chain, a, b);
+    let ranges: Vec<(f64, f64)> = (lo..hi).map(|k| sample_range(chain, k)).collect();
+    let n = ranges.len();
+    let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+    let corners = if n <= 4 { 1usize << n } else { 16 };
+    for start in 0..=corners {
+        let mut q = vec![0.0; chain.dof()];
+        for (i, &(l0, l1)) in ranges.iter().enumerate() {
+            // Start 0: the centre; start c >= 1: corner c - 1 (bit i: joint i at its upper
+            // limit; beyond 4 joints the bits repeat, which still covers 16 corners).
+            q[lo + i] = if start == 0 {
+                0.5 * (l0 + l1)
+            } else if (start - 1) >> (i % 4) & 1 == 1 {
+                l1
+            } else {
+                l0
+            };
+        }
+        let mut best = link_distance(chain, &ba, &bb, &q, &mut frames);
+        let mut steps: Vec<f64> = ranges.iter().map(|&(l0, l1)| (l1 - l0) / 8.0).collect();
+        let mut evals = 1;
+        while best > settings.never_close_distance && evals < BUDGET {
+            let mut improved = false;
+            for i in 0..n {
+                let (l0, l1) = ranges[i];
+                for sign in [1.0, -1.0] {
+                    let old = q[lo + i];
+                    let x = (old + sign * steps[i]).clamp(l0, l1);
+                    if x == old {
+                        continue;
+                    }
+                    q[lo + i] = x;
+                    let d = link_distance(chain, &ba, &bb, &q, &mut frames);
+                    evals += 1;
+                    if d < best {
+                        best = d;
+                        improved = true;
+                        break;
+                    }
+                    q[lo + i] = old;
+                }
+            }
+            if !improved {
+                let mut any = false;
+                for (s, &(l0, l1)) in steps.iter_mut().zip(&ranges) {
+                    *s *= 0.5;
+                    any |= *s > 1e-4 * (l1 - l0);
+                }
+                if !any {
+                    break;
+                }
+            }
+        }
+        if best <= settings.never_close_distance {
+            return Some(q);
+        }
+    }
+    None
 }
 
 /// Self pairs whose relative pose depends on at most this many joints get a [`PairSeeds`].
@@ -554,12 +729,7 @@ pub(crate) fn self_pair_seeds(
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     let n = bodies.len();
-    let mut out = vec![None; n * n];
-    for &(i, j) in pairs {
-        let (a, b) = (&bodies[i as usize], &bodies[j as usize]);
-        if !matches!((a.owner, b.owner), (Body::Link(_), Body::Link(_))) {
-            continue;
-        }
+    let key_of = |a: &RobotBody, b: &RobotBody| {
         let mut h = DefaultHasher::new();
         urdf_text.hash(&mut h);
         chain.base().hash(&mut h);
@@ -575,19 +745,50 @@ pub(crate) fn self_pair_seeds(
                 v.to_bits().hash(&mut h);
             }
         }
-        let key = h.finish();
-        let cached = cache.lock().ok().and_then(|c| c.get(&key).cloned());
-        let seeds = match cached {
-            Some(s) => s,
-            None => {
-                let s = PairSeeds::build(chain, a, b).map(Arc::new);
-                if let Ok(mut c) = cache.lock() {
-                    c.insert(key, s.clone());
-                }
-                s
-            }
+        h.finish()
+    };
+    // The link pairs with their cache keys, and those not cached yet (built on all cores:
+    // the tables are independent and a pair over two joints costs 30 times one over one).
+    let keyed: Vec<(usize, u64)> = pairs
+        .iter()
+        .filter(|&&(i, j)| {
+            matches!(
+                (bodies[i as usize].owner, bodies[j as usize].owner),
+                (Body::Link(_), Body::Link(_))
+            )
+        })
+        .map(|&(i, j)| {
+            let (i, j) = (i as usize, j as usize);
+            (i * n + j, key_of(&bodies[i], &bodies[j]))
+        })
+        .collect();
+    let missing: Vec<(usize, u64)> = {
+        let cached = cache.lock().ok();
+        let mut seen = HashSet::new();
+        keyed
+            .iter()
+            .filter(|(_, key)| {
+                cached.as_ref().is_none_or(|c| !c.contains_key(key)) && seen.insert(*key)
+            })
+            .copied()
+            .collect()
+    };
+    let built = crate::parallel::par_map(&missing, |&(at, _)| {
+        PairSeeds::build(chain, &bodies[at / n], &bodies[at % n]).map(Arc::new)
+    });
+    let mut fresh: HashMap<u64, Option<Arc<PairSeeds>>> =
+        missing.iter().map(|&(_, key)| key).zip(built).collect();
+    let mut out = vec![None; n * n];
+    let mut cached = cache.lock().ok();
+    for (at, key) in keyed {
+        let seeds = match fresh.get(&key) {
+            Some(s) => s.clone(),
+            None => cached.as_ref().and_then(|c| c.get(&key).cloned()).flatten(),
         };
-        out[i as usize * n + j as usize] = seeds;
+        out[at] = seeds;
+    }
+    if let Some(c) = cached.as_mut() {
+        c.extend(fresh.drain());
     }
     out
 }

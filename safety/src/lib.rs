@@ -9,6 +9,7 @@ pub mod features;
 pub mod generate;
 mod gjk;
 mod narrow;
+mod parallel;
 pub mod repair;
 pub mod scene;
 pub mod segment;

@@ -1,7 +1,8 @@
 //! The sampled allowed-collision set skips the exact distance of samples whose bounding spheres
-//! or capsules are already farther apart than `never_close_distance`. This checks that it comes
-//! out exactly as the definition computed with parry's exact distance on every sample, on the
-//! three shipped robots.
+//! or capsules are already farther apart than `never_close_distance`, and decides the rest with
+//! prophet's own narrow phase (GJK's yes or no for contact, the certified lower bound for
+//! "closer than"). This checks that it comes out exactly as the definition computed with parry's
+//! exact distance on every sample, on the five shipped robots.
 
 use std::collections::HashSet;
 
@@ -9,7 +10,8 @@ use nalgebra::Isometry3;
 use parry3d_f64::query;
 use prophet_ik::RobotModel;
 use prophet_safety::collision_model::{
-    compute_allowed_link_pairs, link_bodies, Body, RobotBody, SelfCollisionSettings,
+    closer_than_never_close, compute_allowed_link_pairs, link_bodies, Body, RobotBody,
+    SelfCollisionSettings,
 };
 use prophet_safety::shape::to_pose;
 use rand::{Rng, SeedableRng};
@@ -23,8 +25,8 @@ fn repo(path: &str) -> std::path::PathBuf {
 
 /// The definition: adjacent links, and pairs that over the sample are always in contact or
 /// never within `never_close_distance`, every sample measured exactly (the same draws as the
-/// library: one generator over the pairs in order, a pair's sample ending once it came close
-/// and was not always in contact).
+/// library: the non-adjacent pairs in order, the k-th drawing from stream k of the seed, a
+/// pair's sample ending once it came close and was not always in contact).
 fn by_definition(
     chain: &prophet_ik::Chain,
     bodies: &[RobotBody],
@@ -35,7 +37,7 @@ fn by_definition(
         .filter(|&i| bodies.iter().any(|b| b.owner == Body::Link(i)))
         .collect();
     let mut allowed = HashSet::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut stream = 0;
     let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
     for (ai, &a) in with_geometry.iter().enumerate() {
         for &b in &with_geometry[ai + 1..] {
@@ -44,6 +46,9 @@ fn by_definition(
                 allowed.insert((a, b));
                 continue;
             }
+            let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+            rng.set_stream(stream);
+            stream += 1;
             let (lo, hi) = (fa.min(fb), fa.max(fb));
             let mut q = vec![0.0; chain.dof()];
             let (mut min_d, mut always) = (f64::INFINITY, true);
@@ -87,8 +92,8 @@ fn by_definition(
 }
 
 #[test]
-fn the_sampled_allowed_pairs_of_every_shipped_robot_are_those_of_the_exact_definition() {
-    let (mut sampled_allowed, mut checked) = (0, 0);
+fn the_allowed_pairs_of_every_shipped_robot_are_the_sampled_definition_less_pairs_found_close() {
+    let (mut sampled_allowed, mut checked, mut refined) = (0, 0, 0);
     for (urdf, base, tip) in [
         ("scenes/robots/ur10/ur10.urdf", "base_link", "tool0"),
         ("scenes/robots/ur5/ur5.urdf", "base_link", "tool0"),
@@ -97,6 +102,12 @@ fn the_sampled_allowed_pairs_of_every_shipped_robot_are_those_of_the_exact_defin
             "panda_link0",
             "panda_hand_tcp",
         ),
+        (
+            "scenes/robots/fetch/fetch.urdf",
+            "base_link",
+            "gripper_link",
+        ),
+        ("scenes/robots/lift_arm/lift_arm.urdf", "base_link", "tool0"),
     ] {
         let model = RobotModel::from_urdf_file(repo(urdf)).unwrap();
         let chain = model.chain(base, tip).unwrap();
@@ -109,7 +120,20 @@ fn the_sampled_allowed_pairs_of_every_shipped_robot_are_those_of_the_exact_defin
             };
             let fast = compute_allowed_link_pairs(&chain, &bodies, &settings);
             let exact = by_definition(&chain, &bodies, &settings);
-            assert_eq!(fast, exact, "{urdf}, seed {seed}, {never_close_distance} m");
+            // The library allows what the sample allows, but for the pairs its descent finds
+            // a configuration within the distance for: checked at that configuration by
+            // parry's exact distance.
+            assert!(fast.is_subset(&exact), "{urdf}, seed {seed}");
+            for &(a, b) in exact.difference(&fast) {
+                let q = closer_than_never_close(&chain, &bodies, (a, b), &settings)
+                    .unwrap_or_else(|| panic!("{urdf}: pair {a}-{b} dropped without a witness"));
+                let d = exact_distance(&chain, &bodies, (a, b), &q);
+                assert!(
+                    d <= never_close_distance + 1e-9,
+                    "{urdf}: pair {a}-{b} at {q:?}: {d} m"
+                );
+                refined += 1;
+            }
             let adjacent = |&(a, b): &(usize, usize)| {
                 chain.links()[a].frame.abs_diff(chain.links()[b].frame) <= 1
             };
@@ -117,9 +141,59 @@ fn the_sampled_allowed_pairs_of_every_shipped_robot_are_those_of_the_exact_defin
             checked += fast.len();
         }
     }
-    // The sample decided something: some non-adjacent pairs were allowed by it.
+    // The sample decided something: some non-adjacent pairs were allowed by it, and the
+    // descent overruled it on some.
     assert!(
-        sampled_allowed > 0 && checked > sampled_allowed,
-        "{sampled_allowed} / {checked}"
+        sampled_allowed > 0 && checked > sampled_allowed && refined > 0,
+        "{sampled_allowed} / {checked}, {refined} refined"
     );
+}
+
+/// parry's exact distance between the bodies of links `a` and `b` at `q`.
+fn exact_distance(
+    chain: &prophet_ik::Chain,
+    bodies: &[RobotBody],
+    (a, b): (usize, usize),
+    q: &[f64],
+) -> f64 {
+    let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
+    chain.joint_frames_into(q, &mut frames);
+    let mut d = f64::INFINITY;
+    for x in bodies.iter().filter(|x| x.owner == Body::Link(a)) {
+        for y in bodies.iter().filter(|y| y.owner == Body::Link(b)) {
+            let px = to_pose(&(frames[x.frame] * x.local));
+            let py = to_pose(&(frames[y.frame] * y.local));
+            let r = query::distance(&px, x.shape.as_ref(), &py, y.shape.as_ref()).unwrap();
+            d = d.min(r.distance);
+        }
+    }
+    d
+}
+
+/// The Panda's base (its `_sc` collision copy) and link 4 touch with joints 2-4 at their limits.
+/// Uniform samples never got within 2 cm of that corner (the set of session 9 allowed the pair,
+/// so it was never checked); the descent from the corners finds the contact.
+#[test]
+fn the_pandas_base_and_link_4_are_checked_they_touch_at_the_joint_limits() {
+    let model = RobotModel::from_urdf_file(repo("scenes/robots/panda/panda.urdf")).unwrap();
+    let chain = model.chain("panda_link0", "panda_hand_tcp").unwrap();
+    let bodies = link_bodies(&chain).unwrap();
+    let index = |name: &str| chain.links().iter().position(|l| l.name == name).unwrap();
+    let pair = (index("panda_link0_sc"), index("panda_link4"));
+    let settings = SelfCollisionSettings::default();
+    let allowed = compute_allowed_link_pairs(&chain, &bodies, &settings);
+    assert!(!allowed.contains(&pair), "{pair:?} allowed");
+    let touching = SelfCollisionSettings {
+        never_close_distance: 0.0,
+        ..settings
+    };
+    let q = closer_than_never_close(&chain, &bodies, pair, &touching).expect("a contact");
+    let joints = chain.joints();
+    for (k, x) in q.iter().enumerate() {
+        assert!(
+            joints[k].limits.lower <= *x && *x <= joints[k].limits.upper,
+            "{q:?}"
+        );
+    }
+    assert!(exact_distance(&chain, &bodies, pair, &q) <= 1e-9, "{q:?}");
 }
