@@ -387,6 +387,14 @@ fn every_malformed_request_gets_its_typed_error_and_the_server_keeps_serving() {
             Box::new(|r| r.time_limit = -3.0),
         ),
         (
+            "clearance above the scene's self-clearance limit",
+            Status::BadValue,
+            Box::new(|r| {
+                r.flags |= FLAG_CLEARANCE;
+                r.clearance = 0.5;
+            }),
+        ),
+        (
             "bad scene name",
             Status::BadName,
             Box::new(|r| r.scene = [0xfe; NAME_LEN]),
@@ -411,6 +419,13 @@ fn every_malformed_request_gets_its_typed_error_and_the_server_keeps_serving() {
         assert_eq!(reply.id, id, "{name}");
         assert_eq!(reply.status, *status, "{name}: {}", reply.detail);
         assert!(!reply.detail.is_empty(), "{name}: a detail text");
+        if name.starts_with("clearance") {
+            assert!(
+                reply.detail.starts_with("clearance: 0.5 m is more than 0.02 m"),
+                "{}",
+                reply.detail
+            );
+        }
         assert!(reply.points.is_empty(), "{name}: no trajectory");
         if *status == Status::InvalidGoal {
             // Goal 0 is beyond the joint limits, goal 1 out of reach: the per-goal reasons
@@ -435,7 +450,7 @@ fn every_malformed_request_gets_its_typed_error_and_the_server_keeps_serving() {
         certifier.certify(&t.to_json().to_string());
     }
     let stats = c.stats(1).unwrap();
-    assert_eq!(stats.rejected, 14, "malformed requests (status >= 100)");
+    assert_eq!(stats.rejected, 15, "malformed requests (status >= 100)");
     assert_eq!(stats.no_plan, 2, "valid requests without a plan");
     assert_eq!(stats.solved, cases.len() as u64);
     assert!(server.is_running());

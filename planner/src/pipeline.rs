@@ -716,6 +716,12 @@ impl Planner {
                 "clearance {margin} must be finite and non-negative"
             )));
         }
+        if margin > world.self_clearance_limit() {
+            return Err(PlanError::BadInput(format!(
+                "clearance {margin} m is more than {} m, the clearance this world certifies between the robot's own links (link pairs never that close over the self-collision sample are not checked); load the scene with a clearance of at least {margin} m",
+                world.self_clearance_limit()
+            )));
+        }
         chain
             .validate_finite(start)
             .map_err(|e| PlanError::BadInput(format!("start: {e}")))?;

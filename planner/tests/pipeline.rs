@@ -599,3 +599,34 @@ fn a_shortcut_keeps_the_ends_and_a_subsequence_of_waypoints_and_certifies_every_
         "only {shortened} shortened ({refused} refused)"
     );
 }
+
+#[test]
+fn a_clearance_above_what_the_world_certifies_between_the_links_is_refused_naming_both() {
+    let s = scene(TABLE, &format!(r#"{{"joints": {START}}}"#), START);
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    // The scene asks for 1 cm; link pairs are sampled to 2 cm.
+    assert_eq!(world.self_clearance_limit(), 0.02);
+    let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
+    match planner.plan(&world, &s.start, &s.goals, 0.05) {
+        Err(prophet_planner::PlanError::BadInput(m)) => {
+            assert!(
+                m.starts_with("clearance 0.05 m is more than 0.02 m"),
+                "{m}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    // At the limit it plans (this start is 1.8 cm from itself: invalid at 2 cm, not refused).
+    let r = planner.plan(&world, &s.start, &s.goals, 0.02).unwrap();
+    assert!(
+        matches!(r.status, PlanStatus::InvalidStart { .. }),
+        "{:?}",
+        r.status
+    );
+    // A scene that asks for more gets a world sampled to its clearance.
+    let mut wide = s.clone();
+    wide.clearance = 0.05;
+    let world = CollisionWorld::from_scene(&wide).unwrap();
+    assert_eq!(world.self_clearance_limit(), 0.05);
+    assert!(planner.plan(&world, &s.start, &s.goals, 0.05).is_ok());
+}

@@ -107,12 +107,26 @@ pub struct CollisionWorld {
     pub(crate) base_near: Vec<Option<Vec<(f64, u32)>>>,
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
+    /// The sample's `never_close_distance`: link pairs it found never that close are not
+    /// checked, so clearances up to this are certified between the links.
+    pub(crate) self_clearance_limit: f64,
 }
 
 impl CollisionWorld {
-    /// The world of a scene with the default self-collision settings.
+    /// The world of a scene with the default self-collision settings, the never-close distance
+    /// raised to the scene's clearance when that is larger (so that the scene's clearance holds
+    /// between the robot's links too).
     pub fn from_scene(scene: &Scene) -> Result<Self, SafetyError> {
-        Self::from_scene_with(scene, &SelfCollisionSettings::default())
+        let default = SelfCollisionSettings::default();
+        let settings = SelfCollisionSettings {
+            never_close_distance: if scene.clearance.is_finite() {
+                default.never_close_distance.max(scene.clearance)
+            } else {
+                default.never_close_distance
+            },
+            ..default
+        };
+        Self::from_scene_with(scene, &settings)
     }
 
     /// The world of a scene: robot chain (with TCP and base pose), link bodies, attachments,
@@ -213,6 +227,7 @@ impl CollisionWorld {
             base_near: Vec::new(),
             lower,
             upper,
+            self_clearance_limit: settings.never_close_distance,
         };
         for o in &scene.obstacles {
             world.push_obstacle(&o.name, o.pose, &o.shape)?;
@@ -239,6 +254,13 @@ impl CollisionWorld {
     /// The robot's collision bodies.
     pub fn bodies(&self) -> &[RobotBody] {
         &self.bodies
+    }
+
+    /// The largest clearance certified between the robot's own links: the allowed-collision
+    /// sample's `never_close_distance` (link pairs never that close are not checked, module doc
+    /// of `collision_model`). The planner refuses larger clearances.
+    pub fn self_clearance_limit(&self) -> f64 {
+        self.self_clearance_limit
     }
 
     /// The checked self pairs (indices into [`CollisionWorld::bodies`]).
