@@ -411,13 +411,19 @@ fn joint_span(chain: &Chain, a: usize, b: usize) -> (usize, usize) {
     (fa.min(fb), fa.max(fb))
 }
 
-/// The range joint `k` is sampled over: its limits, within one turn either side of zero.
+/// The range joint `k` is sampled over: its limits within one turn either side of zero (a
+/// continuous joint: one turn), or its limits as they are when they lie outside that turn.
 fn sample_range(chain: &Chain, k: usize) -> (f64, f64) {
     let l = &chain.joints()[k].limits;
-    (
+    let (l0, l1) = (
         l.lower.max(-std::f64::consts::PI),
         l.upper.min(std::f64::consts::PI),
-    )
+    );
+    if l0 <= l1 {
+        (l0, l1)
+    } else {
+        (l.lower, l.upper)
+    }
 }
 
 /// A configuration at which links `a` and `b` come within `never_close_distance`, searched for
@@ -436,7 +442,13 @@ pub fn closer_than_never_close(
     const BUDGET: usize = 400;
     let (ba, bb) = link_body_lists(bodies, a, b);
     let (lo, hi) = joint_span(chain, a, b);
-    let ranges: Vec<(f64, f64)> = (lo..hi).map(|k| sample_range(chain, k)).collect();
+    // A range that is empty within [-pi, pi] holds its joint at the lower end, as the sample does.
+    let ranges: Vec<(f64, f64)> = (lo..hi)
+        .map(|k| {
+            let (l0, l1) = sample_range(chain, k);
+            (l0, l1.max(l0))
+        })
+        .collect();
     let n = ranges.len();
     let mut frames = vec![Isometry3::identity(); chain.dof() + 1];
     let corners = if n <= 4 { 1usize << n } else { 16 };

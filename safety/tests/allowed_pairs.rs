@@ -54,11 +54,15 @@ fn by_definition(
             let (mut min_d, mut always) = (f64::INFINITY, true);
             for _ in 0..settings.samples {
                 for (k, qk) in q.iter_mut().enumerate().take(hi).skip(lo) {
+                    // Within one turn either side of zero, or as they are outside it.
                     let l = &chain.joints()[k].limits;
-                    let (l0, l1) = (
+                    let (mut l0, mut l1) = (
                         l.lower.max(-std::f64::consts::PI),
                         l.upper.min(std::f64::consts::PI),
                     );
+                    if l0 > l1 {
+                        (l0, l1) = (l.lower, l.upper);
+                    }
                     *qk = if l1 > l0 {
                         rng.random_range(l0..l1)
                     } else {
@@ -195,5 +199,37 @@ fn the_pandas_base_and_link_4_are_checked_they_touch_at_the_joint_limits() {
             "{q:?}"
         );
     }
+    assert!(exact_distance(&chain, &bodies, pair, &q) <= 1e-9, "{q:?}");
+}
+
+/// A joint whose limits lie beyond one turn from zero ([3.3, 4.5] rad) is sampled within its
+/// limits, and the descent stays within them. Its last link dips into the base near 3.3 rad
+/// and swings clear of it towards 4.5 rad: held at 3.3 (the limits clamped to one turn) the
+/// pair would have been "always in contact", and never checked.
+#[test]
+fn joints_with_limits_beyond_one_turn_are_searched_within_them() {
+    let urdf = r#"<robot name="folding">
+      <link name="base"><collision><origin xyz="-0.25 0 0"/><geometry><box size="0.5 0.1 0.1"/></geometry></collision></link>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
+      <link name="l1"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.05 0.05 0.1"/></geometry></collision></link>
+      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+        <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="3.3" upper="4.5" effort="1" velocity="1"/></joint>
+      <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><box size="0.05 0.05 0.3"/></geometry></collision></link>
+    </robot>"#;
+    let model = RobotModel::from_urdf_str(urdf, None).unwrap();
+    let chain = model.chain("base", "l2").unwrap();
+    let bodies = link_bodies(&chain).unwrap();
+    let index = |name: &str| chain.links().iter().position(|l| l.name == name).unwrap();
+    let pair = (index("base"), index("l2"));
+    let settings = SelfCollisionSettings::default();
+    let allowed = compute_allowed_link_pairs(&chain, &bodies, &settings);
+    assert!(!allowed.contains(&pair), "{allowed:?}");
+    let touching = SelfCollisionSettings {
+        never_close_distance: 0.0,
+        ..settings
+    };
+    let q = closer_than_never_close(&chain, &bodies, pair, &touching).expect("a contact");
+    assert!((3.3..=4.5).contains(&q[1]), "{q:?}");
     assert!(exact_distance(&chain, &bodies, pair, &q) <= 1e-9, "{q:?}");
 }
