@@ -557,7 +557,7 @@ impl Worker {
             return Err(RequestError::BadValue {
                 field: "clearance".into(),
                 message: format!(
-                    "{margin} m is more than {limit} m, the clearance scene {:?} certifies between the robot's own links; load the scene with a clearance of at least {margin} m",
+                    "{margin:?} m is more than {limit:?} m, the clearance scene {:?} certifies between the robot's own links; load the scene with a clearance of at least {margin:?} m",
                     d.scene
                 ),
             });

@@ -22,6 +22,7 @@ use prophet_ipc::server::{DefaultPlanners, ServerHandle, ServerSettings};
 use prophet_ipc::SceneRegistry;
 use prophet_safety::scene::{GoalTarget, Scene};
 use prophet_safety::shape::ShapeSpec;
+use prophet_safety::CollisionWorld;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -375,7 +376,12 @@ fn the_server_answers_5000_seeded_corrupted_requests_once_each_with_typed_status
         Arc::new(DefaultPlanners),
     )
     .unwrap();
-    let start = Scene::from_file(scene_path()).unwrap().start;
+    let scene = Scene::from_file(scene_path()).unwrap();
+    let self_clearance_limit = CollisionWorld::from_scene(&scene)
+        .unwrap()
+        .self_clearance_limit();
+    let start = scene.start;
+    let mut above_limit = 0;
     let mut client = Client::connect(ClientSettings {
         service,
         timeout: Duration::from_secs(120),
@@ -408,23 +414,36 @@ fn the_server_answers_5000_seeded_corrupted_requests_once_each_with_typed_status
         );
         match decode(&r) {
             Err(e) => assert_eq!(reply.status, e.status(), "request {i}: {}", reply.detail),
-            Ok(d) => assert!(
-                reply.status.exit_code() < 2
-                    || matches!(
-                        reply.status,
-                        Status::UnknownScene | Status::WrongJointCount | Status::BadUpdate
-                    ),
-                "request {i} ({d:?}) is valid, answered {:?}: {}",
-                reply.status,
-                reply.detail
-            ),
+            Ok(d) => {
+                // A plan may ask for more clearance than the scene certifies between the
+                // robot's own links: refused, naming the clearance.
+                let above = d.kind == RequestKind::Plan
+                    && d.clearance.is_some_and(|c| c > self_clearance_limit);
+                assert!(
+                    reply.status.exit_code() < 2
+                        || matches!(
+                            reply.status,
+                            Status::UnknownScene | Status::WrongJointCount | Status::BadUpdate
+                        )
+                        || (above
+                            && reply.status == Status::BadValue
+                            && reply.detail.starts_with("clearance: ")),
+                    "request {i} ({d:?}) is valid, answered {:?}: {}",
+                    reply.status,
+                    reply.detail
+                );
+                if reply.status == Status::BadValue {
+                    above_limit += 1;
+                }
+            }
         }
         if reply.status == Status::Ok && r.kind == RequestKind::Plan as u32 {
             assert!(!reply.points.is_empty());
         }
         *statuses.entry(reply.status.kind()).or_insert(0) += 1;
     }
-    println!("answers by status: {statuses:?}");
+    println!("answers by status: {statuses:?}; {above_limit} above the self-clearance limit");
+    assert!(above_limit > 0, "{above_limit} clearances above the limit");
     assert!(
         statuses.get("ok").copied().unwrap_or(0) > 100,
         "{statuses:?}"

@@ -718,7 +718,7 @@ impl Planner {
         }
         if margin > world.self_clearance_limit() {
             return Err(PlanError::BadInput(format!(
-                "clearance {margin} m is more than {} m, the clearance this world certifies between the robot's own links (link pairs never that close over the self-collision sample are not checked); load the scene with a clearance of at least {margin} m",
+                "clearance {margin:?} m is more than {:?} m, the clearance this world certifies between the robot's own links (link pairs never that close over the self-collision sample are not checked); load the scene with a clearance of at least {margin:?} m",
                 world.self_clearance_limit()
             )));
         }
