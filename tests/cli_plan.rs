@@ -189,6 +189,20 @@ fn plan_and_check_reject_bad_files_with_exit_2() {
     assert_eq!(code, 2);
     let (code, out) = prophet(&["check", scene.to_str().unwrap(), broken.to_str().unwrap()]);
     assert_eq!(code, 2, "{out}");
+    // A negative or zero budget is a value the planner refuses, named, not a parse error.
+    for t in ["-1", "-1e-3", "0", "nan"] {
+        let (code, out) = prophet(&["plan", scene.to_str().unwrap(), "--time-limit", t]);
+        assert_eq!(code, 2, "{t}: {out}");
+        let v: Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["error"]["kind"], "bad_arguments", "{t}: {v}");
+        assert!(
+            v["error"]["message"]
+                .as_str()
+                .unwrap()
+                .starts_with("--time-limit must be a positive"),
+            "{t}: {v}"
+        );
+    }
 }
 
 #[test]

@@ -26,7 +26,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
     /// Planning time budget per plan, seconds.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub time_limit: f64,
     /// Also write the per-family numbers and every plan's outcome as JSON here.
     #[arg(long)]

@@ -34,13 +34,13 @@ pub struct ClientArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub start: Option<String>,
     /// Planning budget in seconds (default: the server's, 1 s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub time_limit: Option<f64>,
     /// Seed of the planner's random choices.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Seconds to wait for the answer, resends to a restarting server included.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
     pub timeout: f64,
     /// Write the trajectory here instead of stdout.
     #[arg(short, long)]
@@ -60,7 +60,7 @@ pub struct ClientArgs {
     pub repeat: u64,
     /// With --repeat: add a seeded uniform offset in [-R, R] rad to every joint-goal value of
     /// request i (seed: --seed + i), so that the requests differ.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub vary: f64,
 }
 

@@ -25,7 +25,7 @@ pub struct PlanArgs {
     #[arg(long)]
     pub goal: Option<usize>,
     /// Planning time budget in seconds.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub time_limit: f64,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
