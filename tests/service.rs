@@ -421,7 +421,9 @@ fn every_malformed_request_gets_its_typed_error_and_the_server_keeps_serving() {
         assert!(!reply.detail.is_empty(), "{name}: a detail text");
         if name.starts_with("clearance") {
             assert!(
-                reply.detail.starts_with("clearance: 0.5 m is more than 0.02 m"),
+                reply
+                    .detail
+                    .starts_with("clearance: 0.5 m is more than 0.02 m"),
                 "{}",
                 reply.detail
             );
