@@ -548,6 +548,22 @@ pub(crate) fn contact_within(
     .filter(|h| h.dist < margin)
 }
 
+/// GJK's first direction in frame 1: `guess` (world frame) rotated there, else the direction
+/// between the two frames' origins, else x. A zero guess (a caller that starts GJK from a kept
+/// simplex) is not rotated.
+#[inline]
+fn first_direction(pos1: &Pose, pos12: &Pose, guess: Vector) -> Vector {
+    let guess = if guess == Vector::ZERO {
+        guess
+    } else {
+        pos1.rotation.inverse() * guess
+    };
+    guess
+        .try_normalize()
+        .or_else(|| pos12.translation.try_normalize())
+        .unwrap_or(Vector::X)
+}
+
 /// Whether `a` at `pos1` and `b` at `pos2` overlap or touch (signed distance at most 0), with
 /// no penetration depth: for callers that only need the yes or no of "in contact" (the
 /// allowed-collision sample, `collision_model.rs`), where EPA would cost most of the time.
@@ -560,10 +576,7 @@ pub(crate) fn overlaps(pos1: &Pose, a: &Convex, pos2: &Pose, b: &Convex, guess: 
     let (s1, s2) = (a.support(), b.support());
     let grow = a.radius + b.radius;
     let mut pos12 = pos1.inv_mul(pos2);
-    let dir0 = (pos1.rotation.inverse() * guess)
-        .try_normalize()
-        .or_else(|| pos12.translation.try_normalize())
-        .unwrap_or(Vector::X);
+    let dir0 = first_direction(pos1, &pos12, guess);
     match own_gjk(
         &Mat3::from_quat(pos12.rotation),
         pos12.translation,
@@ -608,16 +621,7 @@ fn contact_of(
 ) -> Option<Hit> {
     let grow = r1 + r2;
     let mut pos12 = pos1.inv_mul(pos2);
-    // A zero guess (a caller that starts GJK from a kept simplex) is not rotated.
-    let guess = if guess == Vector::ZERO {
-        guess
-    } else {
-        pos1.rotation.inverse() * guess
-    };
-    let dir0 = guess
-        .try_normalize()
-        .or_else(|| pos12.translation.try_normalize())
-        .unwrap_or(Vector::X);
+    let dir0 = first_direction(pos1, &pos12, guess);
     // The fast path: prophet's own GJK with the support-gap lower bound (`gjk.rs`) decides
     // separated pairs and pairs beyond the cutoff; everything else goes on below.
     match own_gjk(

@@ -182,24 +182,32 @@ fn the_pandas_base_and_link_4_are_checked_they_touch_at_the_joint_limits() {
     let model = RobotModel::from_urdf_file(repo("scenes/robots/panda/panda.urdf")).unwrap();
     let chain = model.chain("panda_link0", "panda_hand_tcp").unwrap();
     let bodies = link_bodies(&chain).unwrap();
+    checked_and_touching(&chain, &bodies, ("panda_link0_sc", "panda_link4"));
+}
+
+/// Asserts that the pair of links named is checked under the default settings and that the
+/// descent finds a configuration within the joint limits where parry puts them in contact;
+/// returns it.
+fn checked_and_touching(
+    chain: &prophet_ik::Chain,
+    bodies: &[RobotBody],
+    (a, b): (&str, &str),
+) -> Vec<f64> {
     let index = |name: &str| chain.links().iter().position(|l| l.name == name).unwrap();
-    let pair = (index("panda_link0_sc"), index("panda_link4"));
+    let pair = (index(a), index(b));
     let settings = SelfCollisionSettings::default();
-    let allowed = compute_allowed_link_pairs(&chain, &bodies, &settings);
-    assert!(!allowed.contains(&pair), "{pair:?} allowed");
+    let allowed = compute_allowed_link_pairs(chain, bodies, &settings);
+    assert!(!allowed.contains(&pair), "{a}-{b} allowed");
     let touching = SelfCollisionSettings {
         never_close_distance: 0.0,
         ..settings
     };
-    let q = closer_than_never_close(&chain, &bodies, pair, &touching).expect("a contact");
-    let joints = chain.joints();
-    for (k, x) in q.iter().enumerate() {
-        assert!(
-            joints[k].limits.lower <= *x && *x <= joints[k].limits.upper,
-            "{q:?}"
-        );
+    let q = closer_than_never_close(chain, bodies, pair, &touching).expect("a contact");
+    for (j, x) in chain.joints().iter().zip(&q) {
+        assert!(j.limits.lower <= *x && *x <= j.limits.upper, "{q:?}");
     }
-    assert!(exact_distance(&chain, &bodies, pair, &q) <= 1e-9, "{q:?}");
+    assert!(exact_distance(chain, bodies, pair, &q) <= 1e-9, "{q:?}");
+    q
 }
 
 /// A joint whose limits lie beyond one turn from zero ([3.3, 4.5] rad) is sampled within its
@@ -220,16 +228,6 @@ fn joints_with_limits_beyond_one_turn_are_searched_within_them() {
     let model = RobotModel::from_urdf_str(urdf, None).unwrap();
     let chain = model.chain("base", "l2").unwrap();
     let bodies = link_bodies(&chain).unwrap();
-    let index = |name: &str| chain.links().iter().position(|l| l.name == name).unwrap();
-    let pair = (index("base"), index("l2"));
-    let settings = SelfCollisionSettings::default();
-    let allowed = compute_allowed_link_pairs(&chain, &bodies, &settings);
-    assert!(!allowed.contains(&pair), "{allowed:?}");
-    let touching = SelfCollisionSettings {
-        never_close_distance: 0.0,
-        ..settings
-    };
-    let q = closer_than_never_close(&chain, &bodies, pair, &touching).expect("a contact");
+    let q = checked_and_touching(&chain, &bodies, ("base", "l2"));
     assert!((3.3..=4.5).contains(&q[1]), "{q:?}");
-    assert!(exact_distance(&chain, &bodies, pair, &q) <= 1e-9, "{q:?}");
 }
