@@ -11,7 +11,8 @@
 //!    [`SelfCollisionSettings::never_close_distance`] (default 0.02 m) of each other.
 //!
 //! The distance between two links depends only on the joints between their frames, so the
-//! sample draws only those joints (uniform within limits; continuous joints in [-pi, pi]) and
+//! sample draws only those joints (uniform within limits; joints turning a full turn or more in
+//! [-pi, pi]) and
 //! keeps the others at zero: the sample is dense in the pair's own low-dimensional space (2-3
 //! joints for most pairs) rather than spread over all joints. Each pair draws from its own
 //! stream of the seed, so pairs are sampled on all cores and the set does not depend on how
@@ -411,18 +412,17 @@ fn joint_span(chain: &Chain, a: usize, b: usize) -> (usize, usize) {
     (fa.min(fb), fa.max(fb))
 }
 
-/// The range joint `k` is sampled over: its limits within one turn either side of zero (a
-/// continuous joint: one turn), or its limits as they are when they lie outside that turn.
+/// The range joint `k` is sampled over: one turn, [-pi, pi], for a rotating joint whose limits
+/// span a turn or more (continuous joints too: every relative pose repeats within it); the
+/// limits as they are otherwise, wherever they lie (a Kinova joint in [0.82, 5.46] rad, a linear
+/// axis of several metres).
 fn sample_range(chain: &Chain, k: usize) -> (f64, f64) {
-    let l = &chain.joints()[k].limits;
-    let (l0, l1) = (
-        l.lower.max(-std::f64::consts::PI),
-        l.upper.min(std::f64::consts::PI),
-    );
-    if l0 <= l1 {
-        (l0, l1)
+    let j = &chain.joints()[k];
+    let (lower, upper) = (j.limits.lower, j.limits.upper);
+    if j.motion == Motion::Rotation && !(upper - lower < std::f64::consts::TAU) {
+        (-std::f64::consts::PI, std::f64::consts::PI)
     } else {
-        (l.lower, l.upper)
+        (lower, upper)
     }
 }
 

@@ -54,15 +54,15 @@ fn by_definition(
             let (mut min_d, mut always) = (f64::INFINITY, true);
             for _ in 0..settings.samples {
                 for (k, qk) in q.iter_mut().enumerate().take(hi).skip(lo) {
-                    // Within one turn either side of zero, or as they are outside it.
-                    let l = &chain.joints()[k].limits;
-                    let (mut l0, mut l1) = (
-                        l.lower.max(-std::f64::consts::PI),
-                        l.upper.min(std::f64::consts::PI),
-                    );
-                    if l0 > l1 {
-                        (l0, l1) = (l.lower, l.upper);
-                    }
+                    // One turn for a joint turning a turn or more, its limits otherwise.
+                    let j = &chain.joints()[k];
+                    let (l0, l1) = if j.motion == prophet_ik::Motion::Rotation
+                        && j.limits.upper - j.limits.lower >= std::f64::consts::TAU
+                    {
+                        (-std::f64::consts::PI, std::f64::consts::PI)
+                    } else {
+                        (j.limits.lower, j.limits.upper)
+                    };
                     *qk = if l1 > l0 {
                         rng.random_range(l0..l1)
                     } else {
@@ -230,4 +230,27 @@ fn joints_with_limits_beyond_one_turn_are_searched_within_them() {
     let bodies = link_bodies(&chain).unwrap();
     let q = checked_and_touching(&chain, &bodies, ("base", "l2"));
     assert!((3.3..=4.5).contains(&q[1]), "{q:?}");
+}
+
+/// A joint of less than a turn whose range straddles pi ([0.5, 5.8] rad, as the Kinova Jaco2's
+/// [0.82, 5.46]) is sampled over all of it. The arm's last link reaches down into the base only
+/// beyond pi (about 3.4-3.7 rad): within [0.5, pi], the range clamped to one turn either side
+/// of zero, it stays 7.5 cm clear, so the pair would be "never close" and never checked (the
+/// Jaco2's base against its links 4 and 5, found by session 10's coal check).
+#[test]
+fn a_joint_whose_range_straddles_pi_is_sampled_over_all_of_it() {
+    let urdf = r#"<robot name="straddling">
+      <link name="base"><collision><origin xyz="-0.35 0 0"/><geometry><box size="0.5 0.1 0.1"/></geometry></collision></link>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
+      <link name="l1"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.05 0.05 0.1"/></geometry></collision></link>
+      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+        <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="0.5" upper="5.8" effort="1" velocity="1"/></joint>
+      <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><box size="0.05 0.05 0.3"/></geometry></collision></link>
+    </robot>"#;
+    let model = RobotModel::from_urdf_str(urdf, None).unwrap();
+    let chain = model.chain("base", "l2").unwrap();
+    let bodies = link_bodies(&chain).unwrap();
+    let q = checked_and_touching(&chain, &bodies, ("base", "l2"));
+    assert!(q[1] > std::f64::consts::PI, "{q:?}");
 }
