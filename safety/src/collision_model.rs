@@ -11,17 +11,18 @@
 //!    [`SelfCollisionSettings::never_close_distance`] (default 0.02 m) of each other.
 //!
 //! The distance between two links depends only on the joints between their frames, so the
-//! sample draws only those joints (uniform within limits; joints turning a full turn or more in
-//! [-pi, pi]) and
-//! keeps the others at zero: the sample is dense in the pair's own low-dimensional space (2-3
-//! joints for most pairs) rather than spread over all joints. Each pair draws from its own
+//! sample draws only those joints and keeps the others at zero: the sample is dense in the
+//! pair's own low-dimensional space (2-3 joints for most pairs) rather than spread over all
+//! joints. A joint is drawn uniformly within its limits wherever they lie (the Kinova Jaco2 turns
+//! joints in [0.82, 5.46] rad), a joint turning a full turn or more in [-pi, pi] (every relative
+//! pose repeats within it). Each pair draws from its own
 //! stream of the seed, so pairs are sampled on all cores and the set does not depend on how
 //! many. Requiring a 2 cm gap rather than "no contact" guards against near-misses between
 //! samples. A pair the sample finds never close is then searched by descent on its distance
 //! from the centre and the corners of its joints' box ([`closer_than_never_close`]): links come
 //! closest with the arm folded against its limits, where uniform samples rarely land (the
-//! Panda's base touches its link 4 with joints 2-4 at their limits; 20,000 samples never came
-//! within 2 cm of it). The pair is checked when the descent gets within the distance. This is
+//! Panda's base touches its link 4 with joints 2-4 at their limits; a sample of 20,000 with
+//! another seed never came within 2 cm of it). The pair is checked when the descent gets within the distance. This is
 //! still a search, not a proof: [`SelfCollisionSettings`] can be tightened (more samples,
 //! larger distance) for a new robot.
 //!

@@ -175,8 +175,8 @@ fn exact_distance(
 }
 
 /// The Panda's base (its `_sc` collision copy) and link 4 touch with joints 2-4 at their limits.
-/// Uniform samples never got within 2 cm of that corner (the set of session 9 allowed the pair,
-/// so it was never checked); the descent from the corners finds the contact.
+/// Uniform samples rarely get within 2 cm of that corner (session 9's sample, with other draws,
+/// never did, and the pair was never checked); the descent from the corners finds the contact.
 #[test]
 fn the_pandas_base_and_link_4_are_checked_they_touch_at_the_joint_limits() {
     let model = RobotModel::from_urdf_file(repo("scenes/robots/panda/panda.urdf")).unwrap();
