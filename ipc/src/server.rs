@@ -552,21 +552,20 @@ impl Worker {
         let planner = &self.planners[index].planner;
         let start = d.start.as_deref().unwrap_or(&snapshot.scene.start);
         let margin = d.clearance.unwrap_or(snapshot.scene.clearance);
-        let limit = snapshot.world.self_clearance_limit();
-        if margin > limit {
-            return Err(RequestError::BadValue {
-                field: "clearance".into(),
-                message: format!(
-                    "{margin:?} m is more than {limit:?} m, the clearance scene {:?} certifies between the robot's own links; load the scene with a clearance of at least {margin:?} m",
-                    d.scene
-                ),
-            });
-        }
         let result = planner
             .plan(&snapshot.world, start, &d.goals, margin)
-            .map_err(|e| RequestError::BadValue {
-                field: "request".into(),
-                message: e.to_string(),
+            .map_err(|e| match e {
+                PlanError::ClearanceAboveSelfLimit { clearance, limit } => RequestError::BadValue {
+                    field: "clearance".into(),
+                    message: format!(
+                        "{clearance:?} m is more than {limit:?} m, the clearance scene {:?} certifies between the robot's own links; load the scene with a clearance of at least {clearance:?} m",
+                        d.scene
+                    ),
+                },
+                e => RequestError::BadValue {
+                    field: "request".into(),
+                    message: e.to_string(),
+                },
             })?;
         Ok(Answer::Planned {
             planner: index,

@@ -264,6 +264,11 @@ pub enum PlanError {
     InvalidSettings(String),
     #[error("bad input: {0}")]
     BadInput(String),
+    /// More clearance asked for than the world certifies between the robot's own links
+    /// ([`CollisionWorld::self_clearance_limit`]: link pairs never that close over the
+    /// self-collision sample are not checked).
+    #[error("clearance {clearance:?} m is more than {limit:?} m, the clearance this world certifies between the robot's own links (link pairs never that close over the self-collision sample are not checked); load the scene with a clearance of at least {clearance:?} m")]
+    ClearanceAboveSelfLimit { clearance: f64, limit: f64 },
 }
 
 /// A joint-goal candidate: which goal it reaches and the configuration.
@@ -717,10 +722,10 @@ impl Planner {
             )));
         }
         if margin > world.self_clearance_limit() {
-            return Err(PlanError::BadInput(format!(
-                "clearance {margin:?} m is more than {:?} m, the clearance this world certifies between the robot's own links (link pairs never that close over the self-collision sample are not checked); load the scene with a clearance of at least {margin:?} m",
-                world.self_clearance_limit()
-            )));
+            return Err(PlanError::ClearanceAboveSelfLimit {
+                clearance: margin,
+                limit: world.self_clearance_limit(),
+            });
         }
         chain
             .validate_finite(start)

@@ -608,7 +608,8 @@ fn a_clearance_above_what_the_world_certifies_between_the_links_is_refused_namin
     assert_eq!(world.self_clearance_limit(), 0.02);
     let planner = Planner::new(world.chain(), PlannerSettings::default()).unwrap();
     match planner.plan(&world, &s.start, &s.goals, 0.05) {
-        Err(prophet_planner::PlanError::BadInput(m)) => {
+        Err(e @ prophet_planner::PlanError::ClearanceAboveSelfLimit { .. }) => {
+            let m = e.to_string();
             assert!(m.starts_with("clearance 0.05 m is more than 0.02 m"), "{m}")
         }
         other => panic!("{other:?}"),
