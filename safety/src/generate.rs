@@ -552,27 +552,9 @@ pub fn write_scenes_with(
         path: out_dir.to_path_buf(),
         message: format!("cannot create the output folder: {e}"),
     })?;
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .min(count.max(1));
-    let results: Vec<Result<PathBuf, GenerateError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads)
-            .map(|t| {
-                s.spawn(move || {
-                    (t..count)
-                        .step_by(threads)
-                        .map(|i| (i, write_one(family, seed, i as u64, out_dir, settings)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        let mut all: Vec<(usize, Result<PathBuf, GenerateError>)> = handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("generator thread panicked"))
-            .collect();
-        all.sort_by_key(|(i, _)| *i);
-        all.into_iter().map(|(_, r)| r).collect()
+    let indices: Vec<usize> = (0..count).collect();
+    let results = crate::parallel::par_map(&indices, |&i| {
+        write_one(family, seed, i as u64, out_dir, settings)
     });
     results.into_iter().collect()
 }

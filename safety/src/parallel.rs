@@ -45,6 +45,11 @@ pub(crate) fn par_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync)
 mod tests {
     use super::*;
 
+    /// Uneven work, so that the threads finish out of order.
+    fn work(i: usize) -> u64 {
+        (0..(i % 7) * 1000).fold(i as u64, |a, k| a.wrapping_mul(31).wrapping_add(k as u64))
+    }
+
     #[test]
     fn every_item_is_mapped_once_in_order() {
         for n in [0usize, 1, 2, 3, 17, 1000] {
@@ -52,16 +57,9 @@ mod tests {
             let calls = AtomicUsize::new(0);
             let out = par_map(&items, |&i| {
                 calls.fetch_add(1, Ordering::Relaxed);
-                // Uneven work, so that the threads finish out of order.
-                (0..(i % 7) * 1000).fold(i as u64, |a, k| a.wrapping_mul(31).wrapping_add(k as u64))
+                work(i)
             });
-            let expected: Vec<u64> = items
-                .iter()
-                .map(|&i| {
-                    (0..(i % 7) * 1000)
-                        .fold(i as u64, |a, k| a.wrapping_mul(31).wrapping_add(k as u64))
-                })
-                .collect();
+            let expected: Vec<u64> = items.iter().map(|&i| work(i)).collect();
             assert_eq!(out, expected);
             assert_eq!(calls.load(Ordering::Relaxed), n);
         }
