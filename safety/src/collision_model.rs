@@ -15,16 +15,15 @@
 //! pair's own low-dimensional space (2-3 joints for most pairs) rather than spread over all
 //! joints. A joint is drawn uniformly within its limits wherever they lie (the Kinova Jaco2 turns
 //! joints in [0.82, 5.46] rad), a joint turning a full turn or more in [-pi, pi] (every relative
-//! pose repeats within it). Each pair draws from its own
-//! stream of the seed, so pairs are sampled on all cores and the set does not depend on how
-//! many. Requiring a 2 cm gap rather than "no contact" guards against near-misses between
-//! samples. A pair the sample finds never close is then searched by descent on its distance
-//! from the centre and the corners of its joints' box ([`closer_than_never_close`]): links come
-//! closest with the arm folded against its limits, where uniform samples rarely land (the
-//! Panda's base touches its link 4 with joints 2-4 at their limits; a sample of 20,000 with
-//! another seed never came within 2 cm of it). The pair is checked when the descent gets within the distance. This is
-//! still a search, not a proof: [`SelfCollisionSettings`] can be tightened (more samples,
-//! larger distance) for a new robot.
+//! pose repeats within it). Each pair draws from its own stream of the seed, so pairs are
+//! sampled on all cores and the set does not depend on how many. Requiring a 2 cm gap rather
+//! than "no contact" guards against near-misses between samples. A pair the sample finds never
+//! close is then searched by descent on its distance from the centre and the corners of its
+//! joints' box ([`closer_than_never_close`]): links come closest with the arm folded against its
+//! limits, where uniform samples rarely land (the Panda's base touches its link 4 with joints 2-4
+//! at their limits; a sample of 20,000 with another seed never came within 2 cm of it). The pair
+//! is checked when the descent gets within the distance. This is still a search, not a proof:
+//! [`SelfCollisionSettings`] can be tightened (more samples, larger distance) for a new robot.
 //!
 //! Attachments collide with every link except the one they are fixed to (and with attachments on
 //! other frames); the scene's `allowed_collisions` remove further pairs (see `world.rs`).
@@ -443,7 +442,8 @@ pub fn closer_than_never_close(
     const BUDGET: usize = 400;
     let (ba, bb) = link_body_lists(bodies, a, b);
     let (lo, hi) = joint_span(chain, a, b);
-    // A range that is empty within [-pi, pi] holds its joint at the lower end, as the sample does.
+    // A joint without range (limits equal, or a malformed upper below the lower) stays at its
+    // lower limit, as in the sample.
     let ranges: Vec<(f64, f64)> = (lo..hi)
         .map(|k| {
             let (l0, l1) = sample_range(chain, k);

@@ -210,22 +210,31 @@ fn checked_and_touching(
     q
 }
 
+/// A three-box arm: a base bar from `base_x - 0.25` to `base_x + 0.25` along x, a post turning
+/// about z in [-0.5, 0.5] rad, and a 0.3 m link on a joint about y in `[lower, upper]` rad
+/// (straight up at 0, down at pi); the base and the link are frames 0 and 2.
+fn folding_arm(base_x: f64, lower: f64, upper: f64) -> RobotModel {
+    let urdf = format!(
+        r#"<robot name="folding">
+      <link name="base"><collision><origin xyz="{base_x} 0 0"/><geometry><box size="0.5 0.1 0.1"/></geometry></collision></link>
+      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
+      <link name="l1"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.05 0.05 0.1"/></geometry></collision></link>
+      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+        <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/></joint>
+      <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><box size="0.05 0.05 0.3"/></geometry></collision></link>
+    </robot>"#
+    );
+    RobotModel::from_urdf_str(&urdf, None).unwrap()
+}
+
 /// A joint whose limits lie beyond one turn from zero ([3.3, 4.5] rad) is sampled within its
 /// limits, and the descent stays within them. Its last link dips into the base near 3.3 rad
 /// and swings clear of it towards 4.5 rad: held at 3.3 (the limits clamped to one turn) the
 /// pair would have been "always in contact", and never checked.
 #[test]
 fn joints_with_limits_beyond_one_turn_are_searched_within_them() {
-    let urdf = r#"<robot name="folding">
-      <link name="base"><collision><origin xyz="-0.25 0 0"/><geometry><box size="0.5 0.1 0.1"/></geometry></collision></link>
-      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
-      <link name="l1"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.05 0.05 0.1"/></geometry></collision></link>
-      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
-        <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="3.3" upper="4.5" effort="1" velocity="1"/></joint>
-      <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><box size="0.05 0.05 0.3"/></geometry></collision></link>
-    </robot>"#;
-    let model = RobotModel::from_urdf_str(urdf, None).unwrap();
+    let model = folding_arm(-0.25, 3.3, 4.5);
     let chain = model.chain("base", "l2").unwrap();
     let bodies = link_bodies(&chain).unwrap();
     let q = checked_and_touching(&chain, &bodies, ("base", "l2"));
@@ -239,16 +248,7 @@ fn joints_with_limits_beyond_one_turn_are_searched_within_them() {
 /// Jaco2's base against its links 4 and 5, found by session 10's coal check).
 #[test]
 fn a_joint_whose_range_straddles_pi_is_sampled_over_all_of_it() {
-    let urdf = r#"<robot name="straddling">
-      <link name="base"><collision><origin xyz="-0.35 0 0"/><geometry><box size="0.5 0.1 0.1"/></geometry></collision></link>
-      <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-        <origin xyz="0 0 0.2"/><axis xyz="0 0 1"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
-      <link name="l1"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.05 0.05 0.1"/></geometry></collision></link>
-      <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
-        <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="0.5" upper="5.8" effort="1" velocity="1"/></joint>
-      <link name="l2"><collision><origin xyz="0 0 0.15"/><geometry><box size="0.05 0.05 0.3"/></geometry></collision></link>
-    </robot>"#;
-    let model = RobotModel::from_urdf_str(urdf, None).unwrap();
+    let model = folding_arm(-0.35, 0.5, 5.8);
     let chain = model.chain("base", "l2").unwrap();
     let bodies = link_bodies(&chain).unwrap();
     let q = checked_and_touching(&chain, &bodies, ("base", "l2"));
