@@ -10,5 +10,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/libtorch.sh
 cargo test --workspace --all-targets --features prophet/train "$@"
-cargo test --workspace --doc "$@"
-cargo build -p prophet --bins "$@"
+# The same features (and so the same compiled dependencies) as above: the doc tests add no second
+# build of the dependency tree to the target folder.
+cargo test --workspace --doc --features prophet/train "$@"
+# The planner and the service without libtorch, in the test profile: only the crates whose
+# features change are compiled again.
+cargo build -p prophet --bins --profile test "$@"
