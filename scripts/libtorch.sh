@@ -60,7 +60,7 @@ libtorch_fetch_wheel() {
   fi
   rm -f "${path}"
   libtorch_log "downloading ${spec} from PyPI"
-  python3 -m pip download --quiet --no-deps --only-binary :all: \
+  python3 -m pip download --quiet --no-cache-dir --no-deps --only-binary :all: \
     --platform manylinux_2_28_x86_64 --platform manylinux_2_25_x86_64 \
     --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 \
     --python-version 3.11 --implementation cp --abi cp311 --abi abi3 --abi none \
@@ -116,6 +116,8 @@ libtorch_assemble() {
   libtorch_verify "${tmp}"
   rm -rf "${dest}" && mv "${tmp}" "${dest}"
   touch "${dest}/.complete"
+  # The wheels (about 540 MB) are not needed once the folder is complete.
+  rm -rf "${base}/wheels"
 }
 
 libtorch_verify() {
