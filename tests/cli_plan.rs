@@ -351,11 +351,18 @@ fn the_report_says_the_policy_was_skipped_on_a_robot_it_does_not_fit() {
     let scene = repo("scenes/ur5/ur5_wall_roof.json");
     let (report, summary) = plan_report(&scene, &traj, &[], Some(&repo("")));
     assert_eq!(report["policy"], "skipped");
-    assert!(report["tried"]
+    // Not run, so not tried: listed as skipped, with the reason.
+    assert!(!report["tried"]
         .as_array()
         .unwrap()
         .iter()
-        .any(|s| s == "policy"));
+        .any(|s| s.as_str().unwrap().starts_with("policy")));
+    let skipped = report["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert!(skipped[0]
+        .as_str()
+        .unwrap()
+        .starts_with("policy: the actor takes 64 observations"));
     assert!(summary.contains("does not fit this robot"), "{summary}");
 }
 

@@ -26,7 +26,7 @@ use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::{ipc_threadsafe, NodeBuilder, NodeName};
 use prophet_ik::Chain;
-use prophet_planner::pipeline::GoalFailure;
+use prophet_planner::pipeline::{sources_text, GoalFailure};
 use prophet_planner::{PlanError, PlanResult, PlanStatus, Planner, PlannerSettings};
 use tracing::{debug, info, warn};
 
@@ -629,11 +629,11 @@ fn outcome(answer: &Answer) -> (Status, String) {
                         .collect::<Vec<_>>()
                         .join("; "),
                 ),
-                PlanStatus::NoPath { tried } => (
+                PlanStatus::NoPath { tried, skipped } => (
                     Status::NoPath,
                     format!(
-                        "no certified path within the budget; tried {}",
-                        tried.join(", ")
+                        "no certified path within the budget; {}",
+                        sources_text(tried, skipped)
                     ),
                 ),
                 other => (Status::Internal, format!("unknown plan status {other:?}")),

@@ -211,8 +211,23 @@ pub enum PlanStatus {
     InvalidStart { message: String },
     /// No goal is usable; the reason for each, in goal order.
     InvalidGoal { failures: Vec<GoalFailure> },
-    /// Usable goals, but no source found a certified path within the budget.
-    NoPath { tried: Vec<String> },
+    /// Usable goals, but no source found a certified path within the budget. `tried` as in
+    /// [`PlanResult::tried`], `skipped` as in [`PlanResult::skipped`].
+    NoPath {
+        tried: Vec<String>,
+        skipped: Vec<String>,
+    },
+}
+
+/// "tried a, b" and, for each skipped source, "; skipped name: reason": what a `NoPath`
+/// message says about the sources.
+pub fn sources_text(tried: &[String], skipped: &[String]) -> String {
+    let mut text = format!("tried {}", tried.join(", "));
+    for s in skipped {
+        text.push_str("; skipped ");
+        text.push_str(s);
+    }
+    text
 }
 
 impl PlanStatus {
@@ -254,6 +269,9 @@ pub struct PlanResult {
     /// The path sources tried, in order ("optimizer" first when the straight lines, tried
     /// before any source, found the path); for a solved plan the last one produced it.
     pub tried: Vec<String>,
+    /// The sources that cannot plan for this robot and were not run, each as "name: reason"
+    /// (a learned policy trained for another robot). Not in `tried`.
+    pub skipped: Vec<String>,
 }
 
 /// Why planning could not start.
@@ -323,6 +341,11 @@ pub trait PathSource: Send + Sync + std::fmt::Debug {
     /// learned policy) and finds a path does not pay for them.
     fn uses_approach_chains(&self) -> bool {
         true
+    }
+    /// Why the source cannot plan in `world` at all (default: it can). The planner does not
+    /// run such a source and reports it in [`PlanResult::skipped`] rather than as tried.
+    fn skip_reason(&self, _world: &CollisionWorld) -> Option<String> {
+        None
     }
 }
 
@@ -744,6 +767,7 @@ impl Planner {
             timings,
             candidates: 0,
             tried: Vec::new(),
+            skipped: Vec::new(),
         };
         let finish = |mut r: PlanResult, mut timings: StageTimings, status: PlanStatus| {
             timings.total = t0.elapsed();
@@ -821,6 +845,11 @@ impl Planner {
                 if Instant::now() >= source_deadline {
                     break;
                 }
+                if let Some(reason) = source.skip_reason(world) {
+                    tracing::debug!(source = source.name(), %reason, "source skipped");
+                    result.skipped.push(format!("{}: {reason}", source.name()));
+                    continue;
+                }
                 if source.uses_approach_chains() && !chains {
                     let t_chains = Instant::now();
                     self.add_approach_chains(
@@ -874,7 +903,8 @@ impl Planner {
         timings.path += t_path.elapsed().saturating_sub(certify_time + chain_time);
         timings.certify = certify_time;
         let Some((name, f)) = found else {
-            return finish(result, timings, PlanStatus::NoPath { tried });
+            let skipped = result.skipped.clone();
+            return finish(result, timings, PlanStatus::NoPath { tried, skipped });
         };
 
         // 5. Time, sample, certify the samples.
@@ -891,7 +921,8 @@ impl Planner {
             } else {
                 "timing".into()
             });
-            return finish(result, timings, PlanStatus::NoPath { tried });
+            let skipped = result.skipped.clone();
+            return finish(result, timings, PlanStatus::NoPath { tried, skipped });
         };
         result.trajectory = Some(trajectory);
         result.tried = tried;
@@ -973,6 +1004,7 @@ impl Planner {
             },
             candidates: 1,
             tried: vec![OptimizerSource.name().to_string()],
+            skipped: Vec::new(),
         })
     }
 

@@ -359,6 +359,10 @@ impl PathSource for PolicySource {
         false
     }
 
+    fn skip_reason(&self, world: &CollisionWorld) -> Option<String> {
+        self.fits(world).err()
+    }
+
     fn find(
         &self,
         ctx: &Context<'_>,

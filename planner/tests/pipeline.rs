@@ -476,6 +476,61 @@ fn a_first_sources_path_that_leaves_the_joint_limits_or_misses_its_candidate_is_
     }
 }
 
+/// A source that says it cannot plan for the robot; running it would fail the test.
+#[derive(Debug)]
+struct UnfitSource;
+
+impl prophet_planner::pipeline::PathSource for UnfitSource {
+    fn name(&self) -> &'static str {
+        "unfit"
+    }
+    fn skip_reason(&self, world: &CollisionWorld) -> Option<String> {
+        Some(format!("made for 5 joints, this robot has {}", world.dof()))
+    }
+    fn find(
+        &self,
+        _ctx: &prophet_planner::pipeline::Context<'_>,
+        _start: &[f64],
+        _candidates: &[prophet_planner::pipeline::Candidate],
+        _deadline: std::time::Instant,
+    ) -> Option<prophet_planner::pipeline::FoundPath> {
+        panic!("a skipped source was run")
+    }
+}
+
+#[test]
+fn a_source_that_cannot_plan_for_the_robot_is_skipped_and_reported_not_tried() {
+    let s = no_straight_line();
+    let world = CollisionWorld::from_scene(&s).unwrap();
+    let planner = Planner::new(world.chain(), PlannerSettings::default())
+        .unwrap()
+        .with_first_source(Box::new(UnfitSource));
+    let r = planner
+        .plan(&world, &s.start, &s.goals, s.clearance)
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Solved, "{:?}", r.status);
+    assert_eq!(
+        r.skipped,
+        vec!["unfit: made for 5 joints, this robot has 6".to_string()]
+    );
+    assert!(
+        !r.tried.iter().any(|t| t.starts_with("unfit")),
+        "{:?}",
+        r.tried
+    );
+    assert_eq!(r.tried.last(), r.source.as_ref());
+
+    // A no-path answer says both.
+    let text = prophet_planner::pipeline::sources_text(&r.tried, &r.skipped);
+    assert_eq!(
+        text,
+        format!(
+            "tried {}; skipped unfit: made for 5 joints, this robot has 6",
+            r.tried.join(", ")
+        )
+    );
+}
+
 #[test]
 fn a_shortcut_keeps_the_ends_and_a_subsequence_of_waypoints_and_certifies_every_segment() {
     use prophet_planner::pipeline::Context;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use prophet_planner::pipeline::GoalFailure;
+use prophet_planner::pipeline::{sources_text, GoalFailure};
 use prophet_planner::{PlanStatus, PlannerSettings};
 use prophet_safety::scene::Scene;
 use prophet_safety::CollisionWorld;
@@ -111,18 +111,18 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
                     .with_detail(detail),
             );
         }
-        PlanStatus::NoPath { tried } => {
+        PlanStatus::NoPath { tried, skipped } => {
             return Err(CliError::no_answer(
                 "no_path",
                 // The sources may give up before the budget (the sampler's iteration cap).
                 format!(
-                    "no certified path after {:.3} s (budget {} s); tried {}",
+                    "no certified path after {:.3} s (budget {} s); {}",
                     t.total.as_secs_f64(),
                     args.time_limit,
-                    tried.join(", ")
+                    sources_text(tried, skipped)
                 ),
             )
-            .with_detail(json!({"tried": tried, "stages": stages})));
+            .with_detail(json!({"tried": tried, "skipped": skipped, "stages": stages})));
         }
         other => return Err(CliError::no_answer(other.kind(), format!("{other:?}"))),
     }
@@ -136,20 +136,23 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
     let min_clearance = result.min_clearance.expect("solved");
     // Whether the policy (when one is loaded) produced the path: the straight lines are tried
     // before it, the optimiser and the sampler after it.
-    let skipped = || policy.as_ref().and_then(|p| p.fits(&world).err());
+    let skipped = result
+        .skipped
+        .iter()
+        .find_map(|s| s.strip_prefix("policy: "));
     let (policy_role, by) = if source.starts_with("policy") {
         ("reached", "the learned policy".to_string())
     } else if policy.is_none() {
         ("absent", "the planner without a policy".to_string())
+    } else if let Some(reason) = skipped {
+        (
+            "skipped",
+            format!("a fallback; the policy does not fit this robot: {reason}"),
+        )
     } else if !result.tried.iter().any(|t| t == "policy") {
         (
             "not_needed",
             "a certified straight line, tried before the policy".to_string(),
-        )
-    } else if let Some(reason) = skipped() {
-        (
-            "skipped",
-            format!("a fallback; the policy does not fit this robot: {reason}"),
         )
     } else {
         (
@@ -174,6 +177,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
             "goal_candidates": result.candidates,
             "policy": policy_role,
             "tried": result.tried,
+            "skipped": result.skipped,
         }
     });
     let text = serde_json::to_string_pretty(&out).expect("JSON");
