@@ -189,19 +189,46 @@ fn plan_and_check_reject_bad_files_with_exit_2() {
     assert_eq!(code, 2);
     let (code, out) = prophet(&["check", scene.to_str().unwrap(), broken.to_str().unwrap()]);
     assert_eq!(code, 2, "{out}");
-    // A negative or zero budget is a value the planner refuses, named, not a parse error.
-    for t in ["-1", "-1e-3", "0", "nan"] {
-        let (code, out) = prophet(&["plan", scene.to_str().unwrap(), "--time-limit", t]);
-        assert_eq!(code, 2, "{t}: {out}");
-        let v: Value = serde_json::from_str(&out).unwrap();
-        assert_eq!(v["error"]["kind"], "bad_arguments", "{t}: {v}");
-        assert!(
-            v["error"]["message"]
-                .as_str()
-                .unwrap()
-                .starts_with("--time-limit must be a positive"),
-            "{t}: {v}"
-        );
+    // A budget outside [1 ns, 1 day] is a value refused by name, not a parse error (nor a
+    // panic: a huge one once overflowed the conversion to a duration); so are client timeouts.
+    for t in [
+        "-1", "-1e-3", "0", "nan", "inf", "1e-12", "86400.5", "1e300",
+    ] {
+        let runs = [
+            (
+                "--time-limit",
+                prophet(&["plan", scene.to_str().unwrap(), "--time-limit", t]),
+            ),
+            (
+                "--time-limit",
+                prophet(&["bench", scene.to_str().unwrap(), "--time-limit", t]),
+            ),
+            (
+                "--timeout",
+                prophet(&[
+                    "client",
+                    "--scene",
+                    "s",
+                    "--joints",
+                    "0,0,0,0,0,0",
+                    "--timeout",
+                    t,
+                ]),
+            ),
+        ];
+        for (flag, (code, out)) in runs {
+            assert_eq!(code, 2, "{flag} {t}: {out}");
+            let v: Value = serde_json::from_str(&out).unwrap();
+            assert_eq!(v["error"]["kind"], "bad_arguments", "{flag} {t}: {v}");
+            let message = v["error"]["message"].as_str().unwrap();
+            assert!(
+                message.starts_with(&format!(
+                    "{flag} must be a number of seconds from 1e-9 to 86400: got "
+                )),
+                "{flag} {t}: {v}"
+            );
+            assert!(message.len() < 100, "{message}");
+        }
     }
 }
 

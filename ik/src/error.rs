@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use crate::number::Number;
+
 /// Why a robot model or a chain could not be built from a URDF.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -45,7 +47,7 @@ pub enum ModelError {
     NotFinite { element: String },
     /// A collision shape with a negative dimension (a box size, a radius or a length), or a
     /// mesh scaled by 0 along an axis.
-    #[error("{element} has {dimension} {value} ({rule})")]
+    #[error("{element} has {dimension} {} ({rule})", Number(*.value))]
     InvalidDimension {
         element: String,
         dimension: &'static str,
@@ -93,7 +95,10 @@ pub enum JointsError {
         value: f64,
     },
     /// A joint value lies outside the joint's position limits.
-    #[error("joint {joint:?} (index {index}) at {position} is outside its limits [{min}, {max}]")]
+    #[error(
+        "joint {joint:?} (index {index}) at {} is outside its limits [{}, {}]",
+        Number(*.position), Number(*.min), Number(*.max)
+    )]
     OutOfLimits {
         index: usize,
         joint: String,

@@ -4,6 +4,7 @@ use nalgebra::Isometry3;
 
 use crate::chain::Chain;
 use crate::error::JointsError;
+use crate::number::Number;
 
 /// Tolerances shared by every solver: a solution's TCP must lie within `position` metres and
 /// `rotation` radians (rotation angle) of the target.
@@ -28,7 +29,7 @@ impl IkTolerances {
         for (name, v) in [("position", self.position), ("rotation", self.rotation)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(IkError::InvalidSettings {
-                    problem: format!("{name} tolerance {v} must be positive"),
+                    problem: format!("{name} tolerance {} must be positive", Number(v)),
                 });
             }
         }

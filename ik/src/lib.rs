@@ -3,6 +3,7 @@
 pub mod chain;
 pub mod error;
 pub mod ik_solver;
+pub mod number;
 pub mod numeric_ik;
 pub mod pose;
 pub mod robot;
@@ -13,6 +14,7 @@ pub mod ur_ik;
 pub use chain::{Chain, ChainJoint, ChainLink, Frames, Motion, Sweep};
 pub use error::{JointsError, ModelError, PoseError};
 pub use ik_solver::{IkError, IkSolver, IkTolerances, Solutions};
+pub use number::Number;
 pub use numeric_ik::{NumericIk, NumericIkSettings};
 pub use robot::{Geometry, JointKind, JointLimits, JointModel, LinkModel, RobotModel, Shape};
 pub use ur_ik::{Branches, UrIk};

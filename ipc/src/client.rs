@@ -64,6 +64,10 @@ impl Default for ClientSettings {
     }
 }
 
+/// The longest [`ClientSettings::timeout`] accepted: a day (a call's deadline is an instant
+/// that far off, and an instant cannot be arbitrarily far off).
+pub const MAX_TIMEOUT: Duration = Duration::from_secs(86_400);
+
 impl ClientSettings {
     pub fn validate(&self) -> Result<(), String> {
         if self.timeout.is_zero()
@@ -71,6 +75,12 @@ impl ClientSettings {
             || self.dead_server_check.is_zero()
         {
             return Err("timeout, retry_interval and dead_server_check must be positive".into());
+        }
+        if self.timeout > MAX_TIMEOUT {
+            return Err(format!(
+                "timeout must be at most {} s",
+                MAX_TIMEOUT.as_secs()
+            ));
         }
         self.backoff.validate()
     }
@@ -636,6 +646,25 @@ fn check_chunk(id: u64, r: &Response) -> Result<(), ClientError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timeouts_beyond_a_day_are_refused() {
+        let with = |timeout| ClientSettings {
+            timeout,
+            ..ClientSettings::default()
+        };
+        assert_eq!(with(MAX_TIMEOUT).validate(), Ok(()));
+        for bad in [
+            Duration::ZERO,
+            MAX_TIMEOUT + Duration::from_nanos(1),
+            Duration::MAX,
+        ] {
+            assert!(
+                with(bad).validate().unwrap_err().contains("timeout"),
+                "{bad:?}"
+            );
+        }
+    }
 
     /// Chunk `index` of an answer of `total` points whose point `i` has time `i`, as a server
     /// sends it.

@@ -6,9 +6,11 @@ use std::time::Duration;
 
 use nalgebra::Isometry3;
 use prophet_ik::pose::pose_from_slice;
+use prophet_ik::Number;
 use prophet_ik::PoseError;
 use prophet_safety::scene::{
-    Goal as SceneGoal, GoalTarget, DEFAULT_ORIENTATION_TOLERANCE, DEFAULT_POSITION_TOLERANCE,
+    beyond_max_coordinate, Goal as SceneGoal, GoalTarget, DEFAULT_ORIENTATION_TOLERANCE,
+    DEFAULT_POSITION_TOLERANCE, MAX_COORDINATE,
 };
 use prophet_safety::shape::ShapeSpec;
 
@@ -126,6 +128,21 @@ fn finite(field: impl Fn() -> String, v: &[f64]) -> Result<(), RequestError> {
     }
 }
 
+/// Positions and sizes: within [`MAX_COORDINATE`] of zero, as in a scene file.
+fn within_max_coordinate(field: impl Fn() -> String, v: &[f64]) -> Result<(), RequestError> {
+    match v.iter().enumerate().find(|(_, x)| x.abs() > MAX_COORDINATE) {
+        Some((i, &x)) => Err(RequestError::BadValue {
+            field: if v.len() > 1 {
+                format!("{}[{i}]", field())
+            } else {
+                field()
+            },
+            message: beyond_max_coordinate(x),
+        }),
+        None => Ok(()),
+    }
+}
+
 fn count(field: &str, count: u32, max: usize) -> Result<usize, RequestError> {
     if count as usize > max {
         return Err(RequestError::CountOutOfRange {
@@ -139,6 +156,7 @@ fn count(field: &str, count: u32, max: usize) -> Result<usize, RequestError> {
 
 fn pose(field: impl Fn() -> String, v: &[f64; 7]) -> Result<Isometry3<f64>, RequestError> {
     finite(&field, v)?;
+    within_max_coordinate(&field, &v[..3])?;
     pose_from_slice(v).map_err(|e| match e {
         PoseError::NotUnitQuaternion { norm, .. } => RequestError::NonUnitQuaternion {
             field: field(),
@@ -176,7 +194,8 @@ fn positive(field: impl Fn() -> String, v: f64, allow_zero: bool) -> Result<f64,
         return Err(RequestError::BadValue {
             field: field(),
             message: format!(
-                "{v} must be {}",
+                "{} must be {}",
+                Number(v),
                 if allow_zero {
                     "non-negative"
                 } else {
@@ -220,7 +239,9 @@ pub fn decode(r: &Request) -> Result<Decoded, RequestError> {
             OP_ADD => {
                 let p = pose(|| f("pose"), &u.pose)?;
                 let dim = |k: usize, zero_ok: bool| {
-                    positive(|| f(&format!("dims[{k}]")), u.dims[k], zero_ok)
+                    let field = || f(&format!("dims[{k}]"));
+                    let v = positive(field, u.dims[k], zero_ok)?;
+                    within_max_coordinate(field, &[v]).map(|()| v)
                 };
                 let shape = match u.shape {
                     SHAPE_BOX => ShapeSpec::Box {
@@ -328,14 +349,17 @@ pub fn decode(r: &Request) -> Result<Decoded, RequestError> {
         if t > MAX_TIME_LIMIT_S {
             return Err(RequestError::BadValue {
                 field: "time_limit".into(),
-                message: format!("{t} s is more than the maximum {MAX_TIME_LIMIT_S} s"),
+                message: format!(
+                    "{} s is more than the maximum {MAX_TIME_LIMIT_S} s",
+                    Number(t)
+                ),
             });
         }
         // A positive number below a nanosecond would become a zero budget.
         if t < 1e-9 {
             return Err(RequestError::BadValue {
                 field: "time_limit".into(),
-                message: format!("{t} s is shorter than the minimum 1e-9 s"),
+                message: format!("{} s is shorter than the minimum 1e-9 s", Number(t)),
             });
         }
         d.time_limit = Some(Duration::from_secs_f64(t));

@@ -188,6 +188,30 @@ fn malformed_updates_are_rejected_by_field() {
     let mut r = base(OP_REMOVE, 0);
     r.updates[0].name = [0; NAME_LEN];
     assert_eq!(status_of(&r), Status::BadName);
+    // Positions and sizes as in a scene file: at most 1e6 m.
+    for (set, field) in [
+        (
+            (|r: &mut Request| r.updates[0].pose[1] = -2e6) as fn(&mut Request),
+            "updates[0].pose[1]",
+        ),
+        (
+            |r: &mut Request| r.updates[0].dims[0] = 1e300,
+            "updates[0].dims[0]",
+        ),
+    ] {
+        let mut r = base(OP_ADD, SHAPE_BOX);
+        set(&mut r);
+        let e = decode(&r).unwrap_err();
+        assert_eq!(e.status(), Status::BadValue, "{e}");
+        assert!(e.to_string().starts_with(field), "{e}");
+        assert!(
+            e.to_string().contains("beyond the largest coordinate"),
+            "{e}"
+        );
+    }
+    let mut r = base(OP_ADD, SHAPE_BOX);
+    r.updates[0].dims[0] = 1e6;
+    assert!(decode(&r).is_ok());
 }
 
 #[test]

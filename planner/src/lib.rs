@@ -8,4 +8,4 @@ pub mod settings;
 pub mod timing;
 
 pub use pipeline::{PlanError, PlanResult, PlanStatus, Planner};
-pub use settings::PlannerSettings;
+pub use settings::{PlannerSettings, MAX_TIME_LIMIT};

@@ -39,7 +39,7 @@ use std::cell::RefCell;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use prophet_ik::{Chain, IkError, IkSolver, NumericIk, UrIk};
+use prophet_ik::{Chain, IkError, IkSolver, Number, NumericIk, UrIk};
 use prophet_safety::repair::{repair, RepairSettings, RepairStatus};
 use prophet_safety::scene::{Goal, GoalTarget};
 use prophet_safety::{CollisionWorld, SegmentCheck};
@@ -796,10 +796,11 @@ impl Planner {
         if !world.is_valid(start, margin) {
             let w = world.clearance(start);
             let message = format!(
-                "start is {:.4} m from {} to {} (clearance {margin} m required)",
-                w.distance,
+                "start is {:.4} m from {} to {} (clearance {} m required)",
+                Number(w.distance),
                 world.name(w.a),
-                world.name(w.b)
+                world.name(w.b),
+                Number(margin)
             );
             timings.validate = t0.elapsed();
             return finish(result, timings, PlanStatus::InvalidStart { message });

@@ -81,11 +81,21 @@ impl Default for PlannerSettings {
     }
 }
 
+/// The longest planning budget [`PlannerSettings::validate`] accepts: a day. Deadlines are
+/// instants `time_limit` after the plan's start, and an instant cannot be arbitrarily far off.
+pub const MAX_TIME_LIMIT: Duration = Duration::from_secs(86_400);
+
 impl PlannerSettings {
     /// Checks every field; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         if self.time_limit.is_zero() {
             return Err("time_limit must be positive".into());
+        }
+        if self.time_limit > MAX_TIME_LIMIT {
+            return Err(format!(
+                "time_limit must be at most {} s",
+                MAX_TIME_LIMIT.as_secs()
+            ));
         }
         self.ik_tolerances.validate().map_err(|e| e.to_string())?;
         self.numeric_ik.validate().map_err(|e| e.to_string())?;
@@ -125,5 +135,33 @@ impl PlannerSettings {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_limits_from_a_nanosecond_to_a_day_are_accepted_and_others_refused() {
+        let with = |time_limit| PlannerSettings {
+            time_limit,
+            ..PlannerSettings::default()
+        };
+        for ok in [
+            Duration::from_nanos(1),
+            Duration::from_secs(1),
+            MAX_TIME_LIMIT,
+        ] {
+            assert_eq!(with(ok).validate(), Ok(()), "{ok:?}");
+        }
+        for bad in [
+            Duration::ZERO,
+            MAX_TIME_LIMIT + Duration::from_nanos(1),
+            Duration::MAX,
+        ] {
+            let e = with(bad).validate().unwrap_err();
+            assert!(e.starts_with("time_limit must be"), "{bad:?}: {e}");
+        }
     }
 }

@@ -10,6 +10,7 @@
 
 use std::path::Path;
 
+use prophet_ik::Number;
 use serde_json::{json, Value};
 
 use crate::clearance::Witness;
@@ -398,8 +399,10 @@ impl CheckReport {
                         e["value"] = json!(velocity);
                         e["limit"] = json!(limit);
                         format!(
-                            "segment {}: joint {joint} velocity {velocity} exceeds {limit}",
-                            violation.segment
+                            "segment {}: joint {joint} velocity {} exceeds {}",
+                            violation.segment,
+                            Number(*velocity),
+                            Number(*limit)
                         )
                     }
                     ViolationKind::AccelerationLimit {
@@ -411,8 +414,10 @@ impl CheckReport {
                         e["value"] = json!(acceleration);
                         e["limit"] = json!(limit);
                         format!(
-                            "point {}: joint {joint} acceleration {acceleration} exceeds {limit}",
-                            violation.segment
+                            "point {}: joint {joint} acceleration {} exceeds {}",
+                            violation.segment,
+                            Number(*acceleration),
+                            Number(*limit)
                         )
                     }
                 };

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Translation3};
-use prophet_ik::{Chain, RobotModel};
+use prophet_ik::{Chain, Number, RobotModel};
 use serde::Deserialize;
 
 use crate::shape::{load_mesh, MeshError, ShapeSpec};
@@ -26,6 +26,21 @@ pub const SCENE_FORMAT: &str = "prophet.scene/1";
 /// Default goal tolerances (metres, radians).
 pub const DEFAULT_POSITION_TOLERANCE: f64 = 1e-3;
 pub const DEFAULT_ORIENTATION_TOLERANCE: f64 = 1e-2;
+
+/// The largest magnitude of a coordinate or a size, in metres, that a scene or an obstacle
+/// update may give (1e6 m). Beyond it a robot cell's geometry is not what was meant, and f64
+/// spacing near such values (about 1e-10 m at 1e6, 2e4 m at 1e20) would make a distance, and so
+/// a certificate, mean nothing.
+pub const MAX_COORDINATE: f64 = 1e6;
+
+/// The message for a coordinate or size beyond [`MAX_COORDINATE`].
+pub fn beyond_max_coordinate(v: f64) -> String {
+    format!(
+        "{} m is beyond the largest coordinate or size prophet accepts, {} m",
+        Number(v),
+        Number(MAX_COORDINATE)
+    )
+}
 
 /// A validated scene.
 #[derive(Debug, Clone)]
@@ -410,12 +425,32 @@ impl Ctx<'_> {
         if v > 0.0 {
             Ok(())
         } else {
-            Err(self.invalid(field, format!("must be > 0, got {v}")))
+            Err(self.invalid(field, format!("must be > 0, got {}", Number(v))))
+        }
+    }
+
+    /// Finite and within [`MAX_COORDINATE`] of zero (a position or a shape's size).
+    fn extent(&self, field: &str, values: &[f64]) -> Result<(), SceneError> {
+        self.finite(field, values)?;
+        match values
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs() > MAX_COORDINATE)
+        {
+            Some((i, &v)) => Err(self.invalid(
+                &if values.len() > 1 {
+                    format!("{field}[{i}]")
+                } else {
+                    field.to_string()
+                },
+                beyond_max_coordinate(v),
+            )),
+            None => Ok(()),
         }
     }
 
     fn pose(&self, field: &str, p: &RawPose) -> Result<Isometry3<f64>, SceneError> {
-        self.finite(&format!("{field}.position"), &p.position)?;
+        self.extent(&format!("{field}.position"), &p.position)?;
         self.finite(&format!("{field}.orientation"), &p.orientation)?;
         let rotation =
             prophet_ik::pose::quaternion_from_xyzw(p.orientation).map_err(|e| match e {
@@ -456,15 +491,19 @@ impl Ctx<'_> {
             for (i, &v) in b.size.iter().enumerate() {
                 self.positive(&format!("{field}.box.size[{i}]"), v)?;
             }
+            self.extent(&format!("{field}.box.size"), &b.size)?;
             return Ok(ShapeSpec::Box { size: b.size });
         }
         if let Some(b) = s.sphere {
             self.positive(&format!("{field}.sphere.radius"), b.radius)?;
+            self.extent(&format!("{field}.sphere.radius"), &[b.radius])?;
             return Ok(ShapeSpec::Sphere { radius: b.radius });
         }
         if let Some(c) = s.cylinder {
             self.positive(&format!("{field}.cylinder.radius"), c.radius)?;
             self.positive(&format!("{field}.cylinder.length"), c.length)?;
+            self.extent(&format!("{field}.cylinder.radius"), &[c.radius])?;
+            self.extent(&format!("{field}.cylinder.length"), &[c.length])?;
             return Ok(ShapeSpec::Cylinder {
                 radius: c.radius,
                 length: c.length,
@@ -472,11 +511,12 @@ impl Ctx<'_> {
         }
         if let Some(c) = s.capsule {
             self.positive(&format!("{field}.capsule.radius"), c.radius)?;
-            self.finite(&format!("{field}.capsule.length"), &[c.length])?;
+            self.extent(&format!("{field}.capsule.radius"), &[c.radius])?;
+            self.extent(&format!("{field}.capsule.length"), &[c.length])?;
             if c.length < 0.0 {
                 return Err(self.invalid(
                     &format!("{field}.capsule.length"),
-                    format!("must be >= 0, got {}", c.length),
+                    format!("must be >= 0, got {}", Number(c.length)),
                 ));
             }
             return Ok(ShapeSpec::Capsule {
@@ -489,6 +529,7 @@ impl Ctx<'_> {
         for (i, &v) in scale.iter().enumerate() {
             self.positive(&format!("{field}.mesh.scale[{i}]"), v)?;
         }
+        self.extent(&format!("{field}.mesh.scale"), &scale)?;
         let path = self.dir.join(&m.path);
         let mesh = load_mesh(&path, scale).map_err(|source| SceneError::Mesh {
             file: self.file.to_path_buf(),
@@ -723,7 +764,7 @@ impl Scene {
         if clearance < 0.0 {
             return Err(ctx.invalid(
                 "settings.clearance",
-                format!("must be >= 0, got {clearance}"),
+                format!("must be >= 0, got {}", Number(clearance)),
             ));
         }
 

@@ -252,9 +252,19 @@ fn finite_values_and_non_finite_words_in_strings_keep_their_ordinary_outcome() {
     // The words inside strings are names, not numbers: the scene loads.
     let mut v = example();
     v["name"] = json!("NaN \" Infinity -inf 1e999");
-    v["obstacles"][2]["sphere"]["radius"] = json!(1.5e300);
     let s = load("strings_finite", &v).unwrap();
     assert_eq!(s.name, "NaN \" Infinity -inf 1e999");
+    // A huge finite number is read as the number it is (not as an infinity) and refused by
+    // the bound on sizes, by value.
+    let mut v = example();
+    v["obstacles"][2]["sphere"]["radius"] = json!(1.5e300);
+    let e = expect_err(
+        "finite_huge",
+        &v,
+        "invalid_value",
+        "obstacles[2].sphere.radius",
+    );
+    assert!(e.to_string().contains("1.5e300 m is beyond"), "{e}");
     // A finite but wrong value keeps its error.
     let mut v = example();
     v["obstacles"][2]["sphere"]["radius"] = json!(-1e300);
@@ -478,6 +488,61 @@ fn shapes_need_exactly_one_key_and_positive_sizes() {
     let mut v = example();
     v["settings"]["clearance"] = json!(-0.01);
     expect_err("neg_clearance", &v, "invalid_value", "settings.clearance");
+}
+
+/// Positions and sizes beyond 1e6 m are refused by field (f64 spacing there would make a
+/// certified distance meaningless); 1e6 m itself loads.
+#[test]
+fn coordinates_and_sizes_beyond_a_million_metres_are_refused_naming_the_field() {
+    type Set = fn(&mut Value, f64);
+    let cases: [(&str, Set, &str); 6] = [
+        (
+            "obstacle",
+            |v, x| v["obstacles"][0]["pose"]["position"][1] = json!(x),
+            "obstacles[0].pose.position[1]",
+        ),
+        (
+            "box",
+            |v, x| v["obstacles"][0]["box"]["size"][2] = json!(x),
+            "obstacles[0].box.size[2]",
+        ),
+        (
+            "sphere",
+            |v, x| v["obstacles"][2]["sphere"]["radius"] = json!(x),
+            "obstacles[2].sphere.radius",
+        ),
+        (
+            "goal",
+            |v, x| v["goals"][0]["pose"]["position"][0] = json!(-x),
+            "goals[0].pose.position[0]",
+        ),
+        (
+            "base",
+            |v, x| v["robot"]["base_pose"]["position"][2] = json!(x),
+            "robot.base_pose.position[2]",
+        ),
+        (
+            "tcp",
+            |v, x| v["robot"]["tcp"]["position"][0] = json!(x),
+            "robot.tcp.position[0]",
+        ),
+    ];
+    for (name, set, field) in cases {
+        let mut v = example();
+        set(&mut v, 1e6);
+        load(name, &v).unwrap_or_else(|e| panic!("{name} at 1e6 m: {e}"));
+        for x in [1.0000001e6, 1e300] {
+            let mut v = example();
+            set(&mut v, x);
+            let e = expect_err(name, &v, "invalid_value", field);
+            assert!(
+                e.to_string().contains("beyond the largest coordinate"),
+                "{e}"
+            );
+            // Written short: 1e300, not three hundred digits.
+            assert!(e.to_string().len() < 400, "{e}");
+        }
+    }
 }
 
 #[test]

@@ -7,12 +7,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Duration;
 
-use prophet_planner::{PlanStatus, PlannerSettings};
+use prophet_planner::{PlanStatus, PlannerSettings, MAX_TIME_LIMIT};
 use serde_json::json;
 
-use super::common::CliError;
+use super::common::{seconds, CliError};
 use super::plan::load_scene;
 use super::policy::{planner, PolicyArgs};
 
@@ -97,12 +96,13 @@ struct Family {
 }
 
 pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
-    if args.repeat == 0 || !(args.time_limit.is_finite() && args.time_limit > 0.0) {
+    if args.repeat == 0 {
         return Err(CliError::bad_input(
             "bad_arguments",
-            "--repeat must be at least 1 and --time-limit positive",
+            "--repeat must be at least 1",
         ));
     }
+    let time_limit = seconds("--time-limit", args.time_limit, MAX_TIME_LIMIT)?;
     let files = scene_files(&args.scenes)?;
     let mut families: BTreeMap<String, Family> = BTreeMap::new();
     let mut records = Vec::new();
@@ -115,7 +115,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode, CliError> {
         let fam = families.entry(family(file)).or_default();
         for r in 0..args.repeat {
             let settings = PlannerSettings {
-                time_limit: Duration::from_secs_f64(args.time_limit),
+                time_limit,
                 seed: r as u64,
                 ..Default::default()
             };

@@ -3,9 +3,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Duration;
 
-use prophet_ipc::client::{Client, ClientError, ClientSettings};
+use prophet_ipc::client::{Client, ClientError, ClientSettings, MAX_TIMEOUT};
 use prophet_ipc::messages::{
     fixed_str, Goal, GoalFailureKind, ObstacleUpdate, Request, Status, MAX_GOALS, OP_ADD, OP_MOVE,
     OP_REMOVE, SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_SPHERE,
@@ -13,7 +12,7 @@ use prophet_ipc::messages::{
 use prophet_ipc::DEFAULT_SERVICE;
 use serde_json::{json, Value};
 
-use super::common::{parse_numbers, print_json, CliError};
+use super::common::{parse_numbers, print_json, seconds, CliError};
 
 /// Sends a plan, update or stats request to a running `prophet serve`.
 #[derive(Debug, clap::Args)]
@@ -202,16 +201,11 @@ pub fn read_updates(path: &Path) -> Result<Vec<ObstacleUpdate>, CliError> {
 }
 
 pub fn run(args: &ClientArgs) -> Result<ExitCode, CliError> {
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        return Err(CliError::bad_input(
-            "bad_arguments",
-            "--timeout must be a positive number of seconds",
-        ));
-    }
+    let timeout = seconds("--timeout", args.timeout, MAX_TIMEOUT)?;
     let id = args.id.unwrap_or(std::process::id() as u64);
     let mut client = Client::connect(ClientSettings {
         service: args.service.clone(),
-        timeout: Duration::from_secs_f64(args.timeout),
+        timeout,
         ..Default::default()
     })
     .map_err(|e| client_error(e, 0))?;

@@ -112,6 +112,27 @@ pub fn parse_numbers(flag: &str, text: &str) -> Result<Vec<f64>, CliError> {
         .collect()
 }
 
+/// A number of seconds given as `flag`, from a nanosecond up to `max`: NaN, infinities, values
+/// outside the range and values too small to be a duration are refused, naming the flag.
+pub fn seconds(
+    flag: &str,
+    value: f64,
+    max: std::time::Duration,
+) -> Result<std::time::Duration, CliError> {
+    if value.is_finite() && (1e-9..=max.as_secs_f64()).contains(&value) {
+        Ok(std::time::Duration::from_secs_f64(value))
+    } else {
+        Err(CliError::bad_input(
+            "bad_arguments",
+            format!(
+                "{flag} must be a number of seconds from 1e-9 to {}: got {}",
+                max.as_secs_f64(),
+                prophet_ik::Number(value)
+            ),
+        ))
+    }
+}
+
 /// Parses `x,y,z,qx,qy,qz,qw` (unit quaternion, w last).
 pub fn parse_pose(flag: &str, text: &str) -> Result<Isometry3<f64>, CliError> {
     let v = parse_numbers(flag, text)?;

@@ -5,12 +5,12 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use prophet_planner::pipeline::{sources_text, GoalFailure};
-use prophet_planner::{PlanStatus, PlannerSettings};
+use prophet_planner::{PlanStatus, PlannerSettings, MAX_TIME_LIMIT};
 use prophet_safety::scene::Scene;
 use prophet_safety::CollisionWorld;
 use serde_json::{json, Value};
 
-use super::common::CliError;
+use super::common::{seconds, CliError};
 use super::policy::{planner, PolicyArgs};
 
 /// Plans a scene: certified, timed trajectory to any of its goals.
@@ -69,12 +69,7 @@ fn failure_json(f: &GoalFailure) -> Value {
 
 pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
     let (scene, world) = load_scene(&args.scene)?;
-    if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
-        return Err(CliError::bad_input(
-            "bad_arguments",
-            "--time-limit must be a positive number of seconds",
-        ));
-    }
+    let time_limit = seconds("--time-limit", args.time_limit, MAX_TIME_LIMIT)?;
     let goals = match args.goal {
         Some(g) if g >= scene.goals.len() => {
             return Err(CliError::bad_input(
@@ -86,7 +81,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
         None => scene.goals.clone(),
     };
     let settings = PlannerSettings {
-        time_limit: Duration::from_secs_f64(args.time_limit),
+        time_limit,
         seed: args.seed,
         ..Default::default()
     };
