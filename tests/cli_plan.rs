@@ -262,6 +262,16 @@ fn scenes_generate_writes_loadable_scenes_that_bench_plans() {
     ]);
     assert_eq!(code, 2);
     assert!(out.contains("unknown_family"));
+    // A count beyond the maximum is refused before anything is allocated or written (it once
+    // aborted on an allocation of the whole index list).
+    let (code, out) = generate(&dir.join("too_many"), "table_low", 99_999_999_999_999, 1);
+    assert_eq!(code, 2, "{out}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["error"]["kind"], "invalid_settings", "{v}");
+    assert!(v["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains("count 99999999999999 is more than the maximum 100000"));
 }
 
 /// The candidate TD3 checkpoint kept in docs/results (any checkpoint of the UR10 environment

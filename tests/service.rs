@@ -603,10 +603,10 @@ fn prophet_client_writes_what_prophet_plan_writes_with_the_same_exit_codes() {
     };
     assert_eq!(keys(&t), keys(&plan_out));
     // Every report field of `prophet plan` except the path sources' log ("policy": whether the
-    // policy produced the path, "tried": the sources tried), which the wire does not carry
-    // (docs/ipc.md).
+    // policy produced the path, "tried": the sources tried, "skipped": the sources that do not
+    // fit the robot), which the wire does not carry (docs/ipc.md).
     let mut plan_report = keys(&plan_out["report"]);
-    plan_report.retain(|k| k != "policy" && k != "tried");
+    plan_report.retain(|k| k != "policy" && k != "tried" && k != "skipped");
     assert!(plan_report.is_subset(&keys(&t["report"])));
     assert_eq!(
         t["points"][0]["positions"],

@@ -538,6 +538,9 @@ pub fn write_scenes(
     write_scenes_with(family, count, seed, out_dir, &GeneratorSettings::default())
 }
 
+/// The most scenes one [`write_scenes`] call writes (two files each).
+pub const MAX_SCENES: usize = 100_000;
+
 /// [`write_scenes`] with explicit settings. Scenes are generated on all cores; the files do not
 /// depend on the thread count.
 pub fn write_scenes_with(
@@ -548,6 +551,11 @@ pub fn write_scenes_with(
     settings: &GeneratorSettings,
 ) -> Result<Vec<PathBuf>, GenerateError> {
     settings.validate()?;
+    if count > MAX_SCENES {
+        return Err(GenerateError::InvalidSettings {
+            problem: format!("count {count} is more than the maximum {MAX_SCENES} scenes per call"),
+        });
+    }
     std::fs::create_dir_all(out_dir).map_err(|e| GenerateError::Io {
         path: out_dir.to_path_buf(),
         message: format!("cannot create the output folder: {e}"),
