@@ -243,7 +243,7 @@ fn negative_collision_dimensions_and_flattening_mesh_scales_are_rejected_naming_
         (r#"<box size="0.1 -0.2 0.3"/>"#, "box size y -0.2"),
         (r#"<cylinder radius="-0.05" length="0.2"/>"#, "radius -0.05"),
         (r#"<cylinder radius="0.05" length="-0.2"/>"#, "length -0.2"),
-        (r#"<sphere radius="-1e-9"/>"#, "radius -0.000000001"),
+        (r#"<sphere radius="-1e-9"/>"#, "radius -1e-9"),
         (
             r#"<mesh filename="m.stl" scale="1 0 1"/>"#,
             "mesh scale y 0",
