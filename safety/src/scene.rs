@@ -536,6 +536,19 @@ impl Ctx<'_> {
             field: format!("{field}.mesh.path"),
             source,
         })?;
+        // The scaled vertices are sizes too.
+        if let Some(v) = mesh
+            .vertices
+            .iter()
+            .flatten()
+            .copied()
+            .find(|v| v.abs() > MAX_COORDINATE)
+        {
+            return Err(self.invalid(
+                &format!("{field}.mesh.scale"),
+                format!("a scaled vertex coordinate: {}", beyond_max_coordinate(v)),
+            ));
+        }
         Ok(ShapeSpec::Mesh {
             path,
             scale,

@@ -545,6 +545,37 @@ fn coordinates_and_sizes_beyond_a_million_metres_are_refused_naming_the_field() 
     }
 }
 
+/// A mesh whose scaled vertices reach beyond 1e6 m is refused on its scale, though the scale
+/// itself is within the bound.
+#[test]
+fn a_mesh_scaled_beyond_a_million_metres_is_refused() {
+    let dir = tmp_dir("big_mesh");
+    let small = dir.join("meshes/bin.stl");
+    write_tetra_stl(&small);
+    // The tetrahedron's vertices at up to 20 m instead of 0.2 m.
+    let big = dir.join("big.stl");
+    std::fs::write(
+        &big,
+        std::fs::read_to_string(&small)
+            .unwrap()
+            .replace("0.2", "20"),
+    )
+    .unwrap();
+    let with_scale = |scale: f64| {
+        let mut v = example();
+        v["obstacles"][4]["mesh"] = json!({"path": big.to_str().unwrap(), "scale": [1, scale, 1]});
+        v
+    };
+    load("big_mesh_ok", &with_scale(5e4)).unwrap();
+    let e = expect_err(
+        "big_mesh",
+        &with_scale(2e5),
+        "invalid_value",
+        "obstacles[4].mesh.scale",
+    );
+    assert!(e.to_string().contains("4000000 m is beyond"), "{e}");
+}
+
 #[test]
 fn an_unknown_base_link_is_a_robot_error_on_the_base_field() {
     let mut v = example();
