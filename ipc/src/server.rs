@@ -629,11 +629,11 @@ fn outcome(answer: &Answer) -> (Status, String) {
                         .collect::<Vec<_>>()
                         .join("; "),
                 ),
-                PlanStatus::NoPath { tried, skipped } => (
+                PlanStatus::NoPath { tried } => (
                     Status::NoPath,
                     format!(
                         "no certified path within the budget; {}",
-                        sources_text(tried, skipped)
+                        sources_text(tried, &result.skipped)
                     ),
                 ),
                 other => (Status::Internal, format!("unknown plan status {other:?}")),

@@ -212,11 +212,8 @@ pub enum PlanStatus {
     /// No goal is usable; the reason for each, in goal order.
     InvalidGoal { failures: Vec<GoalFailure> },
     /// Usable goals, but no source found a certified path within the budget. `tried` as in
-    /// [`PlanResult::tried`], `skipped` as in [`PlanResult::skipped`].
-    NoPath {
-        tried: Vec<String>,
-        skipped: Vec<String>,
-    },
+    /// [`PlanResult::tried`] (the sources not run are in [`PlanResult::skipped`]).
+    NoPath { tried: Vec<String> },
 }
 
 /// "tried a, b" and, for each skipped source, "; skipped name: reason": what a `NoPath`
@@ -272,6 +269,15 @@ pub struct PlanResult {
     /// The sources that cannot plan for this robot and were not run, each as "name: reason"
     /// (a learned policy trained for another robot). Not in `tried`.
     pub skipped: Vec<String>,
+}
+
+impl PlanResult {
+    /// Why `source` was skipped, if it was (from [`PlanResult::skipped`]).
+    pub fn skip_reason(&self, source: &str) -> Option<&str> {
+        self.skipped
+            .iter()
+            .find_map(|s| s.strip_prefix(source)?.strip_prefix(": "))
+    }
 }
 
 /// Why planning could not start.
@@ -904,8 +910,7 @@ impl Planner {
         timings.path += t_path.elapsed().saturating_sub(certify_time + chain_time);
         timings.certify = certify_time;
         let Some((name, f)) = found else {
-            let skipped = result.skipped.clone();
-            return finish(result, timings, PlanStatus::NoPath { tried, skipped });
+            return finish(result, timings, PlanStatus::NoPath { tried });
         };
 
         // 5. Time, sample, certify the samples.
@@ -922,8 +927,7 @@ impl Planner {
             } else {
                 "timing".into()
             });
-            let skipped = result.skipped.clone();
-            return finish(result, timings, PlanStatus::NoPath { tried, skipped });
+            return finish(result, timings, PlanStatus::NoPath { tried });
         };
         result.trajectory = Some(trajectory);
         result.tried = tried;

@@ -42,6 +42,15 @@ pub fn beyond_max_coordinate(v: f64) -> String {
     )
 }
 
+/// The name of value `i` of a field of `len` values: `field[i]`, or `field` for a single value.
+fn element(field: &str, len: usize, i: usize) -> String {
+    if len > 1 {
+        format!("{field}[{i}]")
+    } else {
+        field.to_string()
+    }
+}
+
 /// A validated scene.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -409,11 +418,7 @@ impl Ctx<'_> {
         match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             Some((i, &v)) => Err(SceneError::NotFinite {
                 file: self.file.to_path_buf(),
-                field: if values.len() > 1 {
-                    format!("{field}[{i}]")
-                } else {
-                    field.to_string()
-                },
+                field: element(field, values.len(), i),
                 value: v,
             }),
             None => Ok(()),
@@ -437,14 +442,9 @@ impl Ctx<'_> {
             .enumerate()
             .find(|(_, v)| v.abs() > MAX_COORDINATE)
         {
-            Some((i, &v)) => Err(self.invalid(
-                &if values.len() > 1 {
-                    format!("{field}[{i}]")
-                } else {
-                    field.to_string()
-                },
-                beyond_max_coordinate(v),
-            )),
+            Some((i, &v)) => {
+                Err(self.invalid(&element(field, values.len(), i), beyond_max_coordinate(v)))
+            }
             None => Ok(()),
         }
     }

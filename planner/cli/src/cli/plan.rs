@@ -106,7 +106,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
                     .with_detail(detail),
             );
         }
-        PlanStatus::NoPath { tried, skipped } => {
+        PlanStatus::NoPath { tried } => {
             return Err(CliError::no_answer(
                 "no_path",
                 // The sources may give up before the budget (the sampler's iteration cap).
@@ -114,10 +114,10 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
                     "no certified path after {:.3} s (budget {} s); {}",
                     t.total.as_secs_f64(),
                     args.time_limit,
-                    sources_text(tried, skipped)
+                    sources_text(tried, &result.skipped)
                 ),
             )
-            .with_detail(json!({"tried": tried, "skipped": skipped, "stages": stages})));
+            .with_detail(json!({"tried": tried, "skipped": result.skipped, "stages": stages})));
         }
         other => return Err(CliError::no_answer(other.kind(), format!("{other:?}"))),
     }
@@ -131,10 +131,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode, CliError> {
     let min_clearance = result.min_clearance.expect("solved");
     // Whether the policy (when one is loaded) produced the path: the straight lines are tried
     // before it, the optimiser and the sampler after it.
-    let skipped = result
-        .skipped
-        .iter()
-        .find_map(|s| s.strip_prefix("policy: "));
+    let skipped = result.skip_reason("policy");
     let (policy_role, by) = if source.starts_with("policy") {
         ("reached", "the learned policy".to_string())
     } else if policy.is_none() {
